@@ -1,0 +1,1 @@
+"""MPC (paper eqs. 5-8, OSQP), Jacobian-transpose and damped-least-squares IK baselines, and the base-motion predictor."""

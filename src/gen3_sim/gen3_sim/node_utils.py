@@ -1,0 +1,277 @@
+"""What every node of the workspace does the same way: parameters, QoS, stamps, diagnostics, start-up.
+
+Imported by the nodes of all four packages (gen3_sim is the one package they all depend on), so that a
+parameter error, a stamp or a status reads the same everywhere. Pure helpers (no node state) only.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import yaml
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+
+class ParameterError(ValueError):
+    """A parameter (from a YAML file or the command line) that the node cannot use."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared ROS parameter: default, documentation and a check of its value.
+
+    ``check`` returns None when the value is good, else a phrase saying what is expected
+    (e.g. "a number > 0"). The type is the default's type (int accepted where float is expected).
+    """
+
+    default: Any
+    description: str
+    check: Callable[[Any], str | None] | None = None
+
+
+def positive(v) -> str | None:
+    return None if _is_number(v) and v > 0 else "a number > 0"
+
+
+def non_negative(v) -> str | None:
+    return None if _is_number(v) and v >= 0 else "a number >= 0"
+
+
+def one_of(*choices: str) -> Callable[[Any], str | None]:
+    def check(v):
+        return None if v in choices else "one of " + ", ".join(repr(c) for c in choices)
+
+    return check
+
+
+def each(check: Callable[[Any], str | None], length: int | None = None) -> Callable[[Any], str | None]:
+    def check_list(v):
+        if length is not None and len(v) != length:
+            return f"a list of {length} values"
+        for x in v:
+            bad = check(x)
+            if bad:
+                return "a list of " + bad.replace("a number", "numbers")
+        return None
+
+    return check_list
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _type_name(default) -> str:
+    if isinstance(default, bool):
+        return "a boolean (true/false)"
+    if isinstance(default, int):
+        return "an integer"
+    if isinstance(default, float):
+        return "a number"
+    if isinstance(default, str):
+        return "a string"
+    if isinstance(default, (list, tuple)):
+        if default and isinstance(default[0], str):
+            return "a list of strings"
+        return "a list of numbers"
+    return type(default).__name__
+
+
+def _coerce(name: str, default, value, origin: str):
+    """Value converted to the default's type, or ParameterError naming origin, key and expectation."""
+    want = _type_name(default)
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, (list, tuple)):
+        ok = isinstance(value, (list, tuple))
+        if ok and default and isinstance(default[0], str):
+            ok = all(isinstance(x, str) for x in value)
+        elif ok:
+            ok = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+            value = [float(x) for x in value] if ok else value
+    else:
+        ok = True
+    if not ok:
+        raise ParameterError(f"{origin}: parameter '{name}' is {value!r}; expected {want}")
+    return value
+
+
+def validate(spec: dict[str, Param], values: dict[str, Any], origin: str) -> dict[str, Any]:
+    """Check a {name: value} mapping against a spec: unknown keys, types, and each value's check."""
+    out = {}
+    for key in values:
+        if key not in spec and key != "use_sim_time":
+            known = ", ".join(sorted(spec))
+            raise ParameterError(f"{origin}: unknown parameter '{key}'; this node knows: {known}")
+    for name, p in spec.items():
+        if name not in values:
+            continue
+        v = _coerce(name, p.default, values[name], origin)
+        if p.check is not None:
+            bad = p.check(v)
+            if bad:
+                raise ParameterError(f"{origin}: parameter '{name}' is {values[name]!r}; expected {bad}")
+        out[name] = v
+    return out
+
+
+def params_files_from_args(args: Sequence[str]) -> list[str]:
+    """The --params-file arguments of a ROS command line."""
+    files = []
+    for i, a in enumerate(args):
+        if a == "--params-file" and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
+
+
+def check_params_file(path: str, node_name: str, spec: dict[str, Param]) -> None:
+    """Validate the section of a `node_name: ros__parameters:` YAML file that applies to this node.
+
+    rclpy silently ignores unknown keys and converts nothing; this turns every mistake into one line
+    naming the file, the key and what was expected.
+    """
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+    except OSError as e:
+        raise ParameterError(f"{path}: cannot read parameter file ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        raise ParameterError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise ParameterError(f"{path}: expected a mapping of node names to 'ros__parameters'")
+    for key in ("/**", node_name, "/" + node_name):
+        section = doc.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ParameterError(f"{path}: section '{key}' must hold a 'ros__parameters' mapping")
+        values = section["ros__parameters"]
+        if key == "/**":  # shared section: only the keys this node knows apply to it
+            values = {k: v for k, v in values.items() if k in spec}
+        validate(spec, values, f"{path} [{key}]")
+
+
+def declare(node, spec: dict[str, Param]) -> dict[str, Any]:
+    """Declare every parameter of ``spec`` on ``node`` (with its description) and return the checked values."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    values = {}
+    for name, p in spec.items():
+        default = list(p.default) if isinstance(p.default, tuple) else p.default
+        node.declare_parameter(name, default, ParameterDescriptor(description=p.description))
+        values[name] = node.get_parameter(name).value
+    return validate(spec, values, f"node '{node.get_name()}'")
+
+
+# --------------------------------------------------------------------------------------------
+# Time and QoS
+# --------------------------------------------------------------------------------------------
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds (exact: lockstep matches stamps by equality)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int):
+    from builtin_interfaces.msg import Time
+
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def reliable_qos(depth: int = 1000):
+    """Reliable, in-order, deep enough that a lockstep tick never drops a sample."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# --------------------------------------------------------------------------------------------
+# Diagnostics
+# --------------------------------------------------------------------------------------------
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+def diagnostic_array(stamp_ns: int, name: str, hardware_id: str, level: int, message: str, values: dict):
+    """One diagnostic_msgs/DiagnosticArray with a single status; values are stringified key/values."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    st = DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=hardware_id)
+    st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = ns_to_stamp(stamp_ns)
+    arr.status = [st]
+    return arr
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+# --------------------------------------------------------------------------------------------
+# Start-up
+# --------------------------------------------------------------------------------------------
+
+
+def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param], args=None) -> int:
+    """The `main` of every node: init, check parameter files, spin under the EventsExecutor, clean exit.
+
+    Bad parameters end in one line on stderr and exit code 2; Ctrl-C and SIGTERM end quietly with 0.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    args = sys.argv if args is None else args
+    try:
+        for path in params_files_from_args(args):
+            check_params_file(path, node_name, spec)
+    except ParameterError as e:
+        print(f"{node_name}: {e}", file=sys.stderr)
+        return 2
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except ParameterError as e:
+        print(f"{node_name}: {e}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return getattr(node, "exit_code", 0) or 0
+
+
+def make_executor():
+    """The EventsExecutor (about 4x cheaper per callback than SingleThreadedExecutor in these wheels)."""
+    try:
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
