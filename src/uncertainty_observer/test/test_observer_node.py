@@ -1,0 +1,108 @@
+"""observer_node in-process: message layout, stamps, name matching, bad messages, stale commands, time backwards."""
+import math
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+
+from gen3_sim.node_utils import ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
+from uncertainty_observer.observer_node import ObserverNode  # noqa: E402
+
+pytestmark = pytest.mark.integration
+JOINTS = [f"joint_{i}" for i in range(1, 8)]
+MS = 1_000_000
+
+
+@pytest.fixture
+def rig():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    obs = ObserverNode(context=ctx, parameter_overrides=[Parameter("diagnostics_period_s", value=0.01)])
+    peer = rclpy.create_node("observer_test_peer", context=ctx)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(obs)
+    ex.add_node(peer)
+    got, diags = [], []
+    peer.create_subscription(JointState, "/uncertainty_observer/time_constants", got.append, reliable_qos())
+    peer.create_subscription(DiagnosticArray, "/diagnostics", diags.append, reliable_qos())
+    js = peer.create_publisher(JointState, "/joint_states", reliable_qos())
+    cmd = peer.create_publisher(JointState, "/arm/joint_velocity_command", reliable_qos())
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.02)
+        return cond()
+
+    def msg(ns, names=JOINTS, vel=None):
+        m = JointState()
+        m.header.stamp = ns_to_stamp(ns)
+        m.name = list(names)
+        m.position = [0.0] * len(names)
+        m.velocity = list(vel) if vel is not None else [0.0] * len(names)
+        return m
+
+    # wait for discovery both ways
+    assert spin_until(lambda: js.get_subscription_count() > 0 and cmd.get_subscription_count() > 0
+                      and obs.pub.get_subscription_count() > 0)
+    yield dict(obs=obs, got=got, diags=diags, js=js, cmd=cmd, spin_until=spin_until, msg=msg)
+    ex.shutdown()
+    obs.destroy_node()
+    peer.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def test_layout_lockstep_buffering_and_names(rig):
+    obs, got, js, cmd, spin_until, msg = (rig[k] for k in ("obs", "got", "js", "cmd", "spin_until", "msg"))
+    js.publish(msg(0))
+    assert spin_until(lambda: len(got) == 1)
+    m = got[0]
+    assert m.header.frame_id == "T_m" and list(m.name) == JOINTS and stamp_to_ns(m.header.stamp) == 0
+    assert list(m.position) == [0.05] * 7 and len(m.velocity) == 7 and len(m.effort) == 7
+    # joint states of (0, 10 ms] wait for the command stamped 0; names reordered in both streams
+    rev = JOINTS[::-1]
+    for i in range(1, 11):
+        js.publish(msg(i * MS, rev, [0.01 * (7 - k) for k in range(7)]))
+    assert spin_until(lambda: obs.count["joint_states"] == 11)
+    assert len(obs.buffer) == 10 and len(got) == 1
+    cmd.publish(msg(0, rev, [0.02 * (7 - k) for k in range(7)]))
+    assert spin_until(lambda: len(got) == 2)
+    m = got[1]
+    assert stamp_to_ns(m.header.stamp) == 10 * MS and len(obs.buffer) == 0
+    # κ1 ≈ q̇ − q̇_d = 0.01 j − 0.02 j for joint_j: the names were matched, not the positions
+    for j in range(7):
+        assert m.velocity[j] == pytest.approx(-0.01 * (j + 1), rel=0.3)
+    assert all(math.isfinite(x) for x in list(m.position) + list(m.effort))
+
+
+def test_bad_messages_time_backwards_and_stale_commands(rig):
+    obs, got, diags, js, cmd, spin_until, msg = (rig[k] for k in
+                                                 ("obs", "got", "diags", "js", "cmd", "spin_until", "msg"))
+    js.publish(msg(0))
+    js.publish(msg(MS, JOINTS[:6]))  # missing joint_7
+    js.publish(msg(MS, JOINTS + ["gripper"]))  # unknown extra joint
+    js.publish(msg(MS, vel=[0.0] * 6 + [float("nan")]))
+    cmd.publish(msg(0, vel=[float("nan")] * 7))
+    assert spin_until(lambda: obs.count["rejected_names"] == 2 and obs.count["rejected_nan"] == 2)
+    js.publish(msg(2 * MS))
+    js.publish(msg(2 * MS))  # duplicate (lockstep re-send)
+    js.publish(msg(1 * MS))  # backwards, small: dropped
+    assert spin_until(lambda: obs.count["duplicates"] == 1 and obs.count["time_backwards"] == 1)
+    # No command for tick 0 ever: after command_timeout_s (0.05 s) of sim time the last command is held
+    for i in range(3, 80):
+        js.publish(msg(i * MS))
+    assert spin_until(lambda: len(got) >= 3 and obs.count["stale_commands"] >= 1)
+    stamps = [stamp_to_ns(m.header.stamp) for m in got]
+    assert stamps[:3] == [0, 10 * MS, 20 * MS]
+    assert obs.obs.counters.periods_stale >= 1 and all(list(m.position) == [0.05] * 7 for m in got)
+    assert spin_until(lambda: any(d.status[0].level == b"\x01" for d in diags))
+    keys = {kv.key for kv in diags[-1].status[0].values}
+    assert {"stale_commands", "rejected_nan", "excitation", "T_m_spread", "time_backwards"} <= keys
+    # Clock reset: a jump back by more than clock_reset_s restarts at nominal and processes again
+    js.publish(msg(5000 * MS))
+    js.publish(msg(0))
+    assert spin_until(lambda: obs.count["clock_resets"] == 1 and stamp_to_ns(got[-1].header.stamp) == 0)

@@ -1,0 +1,279 @@
+"""ROS wrapper of the T_m observer: /joint_states + /arm/joint_velocity_command -> /uncertainty_observer/time_constants.
+
+Only ROS here (parameters, topics, buffering for the lockstep rule); the estimation is observer.py.
+Lockstep rule (docs/interfaces.md §Lockstep 3): joint states are processed in stamp order, a joint state
+stamped in (t_k, t_{k+1}] with the command stamped t_k, so joint states wait in a bounded buffer until that
+command arrives. If it does not come within ``command_timeout_s`` of *sim time* (measured by newer joint
+states) or a newer command shows it never will, the last command is held and the period is flagged stale
+(it does not update T_m). On every joint state stamped on a control tick the estimate is published stamped
+with it (t = 0 included: nominal T_m).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
+                                 positive, reliable_qos, run_node, stamp_to_ns)
+from uncertainty_observer.observer import ObserverParams, TimeConstantObserver, default_L
+
+NODE_NAME = "observer_node"
+JOINTS = [f"joint_{i}" for i in range(1, 8)]
+_D = ObserverParams()
+_L_DEFAULT = [float(x) for x in default_L([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0], _D.T_min)]
+
+
+def _int_ge0(v):
+    return None if isinstance(v, int) and v >= 0 else "an integer >= 0"
+
+
+def _int_gt0(v):
+    return None if isinstance(v, int) and v > 0 else "an integer > 0"
+
+
+PARAMS = {
+    "joint_names": Param(JOINTS, "joints to observe, matched by name in every message"),
+    "joint_states_topic": Param("/joint_states", "measured joint states (sensor_msgs/JointState)"),
+    "command_topic": Param("/arm/joint_velocity_command", "velocity commands q̇_d (JointState name + velocity)"),
+    "output_topic": Param("/uncertainty_observer/time_constants",
+                          "estimate: JointState, frame_id T_m, position = T_m, velocity = κ1, effort = κ2"),
+    "diagnostics_topic": Param("/diagnostics", "diagnostic_msgs/DiagnosticArray"),
+    "t_c": Param(_D.t_c, "control period [s]: commands change and estimates are published on multiples of it",
+                 positive),
+    "joint_state_rate": Param(_D.joint_state_rate, "nominal joint-state rate [Hz]", positive),
+    "lambda0": Param(_D.lambda0, "eq. (4) gain on L^(1/3) (standard 2 or 3)", positive),
+    "lambda1": Param(_D.lambda1, "eq. (4) gain on L^(1/2) (standard 1.5)", positive),
+    "lambda2": Param(_D.lambda2, "eq. (4) gain on L (standard 1.1)", positive),
+    "L": Param(_L_DEFAULT, "eq. (4) bound on |z''| per joint [rad/s^3]: acceleration limit / T_min",
+               each(positive, 7)),
+    "T_min": Param(_D.T_min, "lower bound of T_m [s]", positive),
+    "T_max": Param(_D.T_max, "upper bound of T_m [s]", positive),
+    "T_m_nominal": Param(_D.T_m_nominal, "start value of T_m [s]", positive),
+    "excitation_threshold": Param(_D.excitation_threshold,
+                                  "min |q̇_0 - q̇_d| [rad/s] for a period to update T_m (else held)", non_negative),
+    "settle_samples": Param(_D.settle_samples, "samples after a tick left out of the T_m fit", _int_ge0),
+    "theta_rate": Param(_D.theta_rate, "random-walk intensity of 1/T_m [1/s per sqrt(s)]: tracking speed",
+                        positive),
+    "c_rate": Param(_D.c_rate, "random-walk intensity of the non-decaying acceleration c [rad/s^2 per sqrt(s)]",
+                    positive),
+    "kappa2_noise": Param(_D.kappa2_noise, "effective std of κ2 about the model [rad/s^2]", positive),
+    "T_m_filter_s": Param(_D.T_m_filter_s, "low-pass time constant of the published T_m [s] (0 = none)",
+                          non_negative),
+    "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
+                         positive),
+    "command_timeout_s": Param(0.05, "sim time a joint state waits for its command before the last one is held "
+                               "(period flagged stale) [s]", positive),
+    "max_buffer": Param(200, "joint states buffered while waiting for commands", _int_gt0),
+    "clock_reset_s": Param(1.0, "a stamp this far behind the last one is a clock reset (restart) [s]", positive),
+    "diagnostics_period_s": Param(1.0, "sim time between /diagnostics messages [s]", positive),
+}
+
+
+def _make_class():
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    class _ObserverNode(Node):
+        """The observer as a ROS node; usable in-process (``parameter_overrides``) by tests."""
+
+        def __init__(self, **kwargs):
+            super().__init__(NODE_NAME, **kwargs)
+            self.cfg = declare(self, PARAMS)
+            c = self.cfg
+            self.joints = list(c["joint_names"])
+            if len(self.joints) != 7 or len(set(self.joints)) != 7:
+                from gen3_sim.node_utils import ParameterError
+                raise ParameterError(f"node '{NODE_NAME}': parameter 'joint_names' must name 7 distinct joints")
+            op = ObserverParams(**{k: c[k] for k in ("lambda0", "lambda1", "lambda2", "joint_state_rate", "t_c",
+                                                      "T_min", "T_max", "T_m_nominal", "excitation_threshold",
+                                                      "settle_samples", "theta_rate", "c_rate", "kappa2_noise",
+                                                      "T_m_filter_s", "gap_reset_s")}, L=tuple(c["L"]))
+            try:
+                self.obs = TimeConstantObserver(op)
+            except ValueError as e:
+                from gen3_sim.node_utils import ParameterError
+                raise ParameterError(f"node '{NODE_NAME}': {e}") from None
+            self.tc_ns = int(round(c["t_c"] * 1e9))
+            self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
+            self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
+            self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
+            self.count = dict(joint_states=0, commands=0, rejected_names=0, rejected_nan=0, duplicates=0,
+                              time_backwards=0, clock_resets=0, stale_commands=0, buffer_overflows=0,
+                              published=0)
+            self._warned = set()
+            self._reset_state()
+            self._JointState = JointState
+            qos = reliable_qos()
+            self.pub = self.create_publisher(JointState, c["output_topic"], qos)
+            from diagnostic_msgs.msg import DiagnosticArray
+            self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
+            self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
+            self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
+
+        # -- state -------------------------------------------------------------------------------
+        def _reset_state(self):
+            self.buffer = deque()  # (stamp_ns, qdot) in stamp order, waiting for commands
+            self.commands = {}  # stamp_ns -> qdot_d
+            self.newest_cmd_ns = None
+            self.last_cmd = np.zeros(7)
+            self.last_js_ns = None  # newest accepted joint-state stamp
+            self.stale_now = False
+            self.stale_k_ns = None
+            self.last_diag_ns = None
+
+        def _warn(self, key, text):
+            if key not in self._warned:  # one line per kind; the counters carry the rest
+                self._warned.add(key)
+                self.get_logger().warning(text + " (further ones are only counted in /diagnostics)")
+
+        def _extract(self, msg, what):
+            """7 velocities in our joint order, or None (bad message: counted, warned)."""
+            names = list(msg.name)
+            idx = {n: i for i, n in enumerate(names)}
+            if len(idx) != len(names) or any(j not in idx for j in self.joints) \
+                    or len(msg.velocity) != len(names):
+                self.count["rejected_names"] += 1
+                self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
+                           "(or velocity has another length); message ignored")
+                return None
+            if len(names) != len(self.joints):  # extra unknown names: rejected too (a wiring mistake)
+                self.count["rejected_names"] += 1
+                self._warn("extra_" + what, f"{what}: unknown joint names "
+                           f"{sorted(set(names) - set(self.joints))}; message ignored")
+                return None
+            v = np.array([msg.velocity[idx[j]] for j in self.joints], dtype=float)
+            if not np.all(np.isfinite(v)):
+                self.count["rejected_nan"] += 1
+                self._warn("nan_" + what, f"{what}: NaN/inf velocity; message ignored")
+                return None
+            return v
+
+        # -- callbacks ---------------------------------------------------------------------------
+        def _on_command(self, msg):
+            try:
+                v = self._extract(msg, "command")
+                if v is None:
+                    return
+                ns = stamp_to_ns(msg.header.stamp)
+                self.count["commands"] += 1
+                self.commands[ns] = v
+                if self.newest_cmd_ns is None or ns > self.newest_cmd_ns:
+                    self.newest_cmd_ns = ns
+                if len(self.commands) > 64:  # bounded: keep the most recent
+                    for k in sorted(self.commands)[:-32]:
+                        del self.commands[k]
+                self._drain()
+            except Exception as e:  # never crash on a message
+                self._warn("cmd_exc", f"command callback failed: {e}")
+
+        def _on_joint_state(self, msg):
+            try:
+                v = self._extract(msg, "joint_states")
+                if v is None:
+                    return
+                ns = stamp_to_ns(msg.header.stamp)
+                if self.last_js_ns is not None and ns <= self.last_js_ns:
+                    if ns == self.last_js_ns:
+                        self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
+                        return
+                    if self.last_js_ns - ns > self.reset_ns:
+                        self.count["clock_resets"] += 1
+                        self.get_logger().warning(
+                            f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
+                            "observer restarts from nominal T_m")
+                        self.obs.reset_estimate()
+                        self._reset_state()
+                    else:
+                        self.count["time_backwards"] += 1
+                        self._warn("back", "joint_states stamp went backwards; sample dropped")
+                        return
+                self.count["joint_states"] += 1
+                self.last_js_ns = ns
+                self.buffer.append((ns, v))
+                if len(self.buffer) > self.cfg["max_buffer"]:
+                    self.count["buffer_overflows"] += 1
+                self._drain()
+            except Exception as e:
+                self._warn("js_exc", f"joint_states callback failed: {e}")
+
+        # -- processing --------------------------------------------------------------------------
+        def _drain(self):
+            while self.buffer:
+                ns, v = self.buffer[0]
+                first = self.obs.last_time is None
+                fresh = True
+                if first:
+                    u = self.last_cmd
+                else:
+                    k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
+                    if k_ns in self.commands:
+                        u = self.commands[k_ns]
+                        self.last_cmd = u
+                    elif (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
+                            or self.last_js_ns - ns >= self.timeout_ns \
+                            or len(self.buffer) > self.cfg["max_buffer"]:
+                        u, fresh = self.last_cmd, False  # it will not come: hold, period flagged stale
+                        if k_ns != self.stale_k_ns:  # counted once per period
+                            self.stale_k_ns = k_ns
+                            self.count["stale_commands"] += 1
+                            self._warn("stale", f"no command stamped {k_ns / 1e9:.3f} s: last one held, "
+                                       "T_m not updated from that period")
+                        self.stale_now = True
+                    else:
+                        return  # wait for the command
+                if fresh:
+                    self.stale_now = False
+                self.buffer.popleft()
+                self.obs.update(ns * 1e-9, v, u, command_fresh=fresh)
+                if ns % self.tc_ns == 0:
+                    self._publish(ns)
+
+        def _publish(self, ns):
+            m = self._JointState()
+            m.header.stamp = ns_to_stamp(ns)
+            m.header.frame_id = "T_m"
+            m.name = list(self.joints)
+            m.position = [float(x) for x in self.obs.T_m]
+            m.velocity = [float(x) for x in self.obs.kappa1]
+            m.effort = [float(x) for x in self.obs.kappa2]
+            self.pub.publish(m)
+            self.count["published"] += 1
+            if self.last_diag_ns is None or ns - self.last_diag_ns >= self.diag_ns or ns < self.last_diag_ns:
+                self.last_diag_ns = ns
+                self._diagnostics(ns)
+
+        def _diagnostics(self, ns):
+            T = self.obs.T_m
+            oc = self.obs.counters
+            stale = self.stale_now
+            level = WARN if stale else OK
+            msg = "commands stale: T_m held" if stale else "ok"
+            vals = dict(self.count)
+            vals.update({"observer_" + k: v for k, v in oc.as_dict().items()})
+            vals.update(commands_stale=stale, buffered=len(self.buffer),
+                        excitation=[float(x) for x in self.obs.excitation],
+                        T_m=[float(x) for x in T], T_m_spread=float(T.max() - T.min()),
+                        theta_std=[float(x) for x in self.obs.theta_std])
+            self.diag_pub.publish(diagnostic_array(ns, NODE_NAME, "uncertainty_observer", level, msg, vals))
+
+    return _ObserverNode
+
+
+def __getattr__(name):  # ObserverNode is built lazily so that importing this module does not import rclpy
+    if name == "ObserverNode":
+        cls = _make_class()
+        globals()["ObserverNode"] = cls
+        return cls
+    raise AttributeError(name)
+
+
+def main(args=None):
+    import sys
+
+    sys.exit(run_node(lambda: __getattr__("ObserverNode")(), NODE_NAME, PARAMS, args))
+
+
+if __name__ == "__main__":
+    main()
