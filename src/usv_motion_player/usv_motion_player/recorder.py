@@ -1,0 +1,79 @@
+"""A recorder node: every topic of the graph into one rosbag2 (mcap) directory, as `ros2 bag record -a` would.
+
+Subscriptions are raw (CDR bytes are written as they arrive, never deserialized), so recording costs one
+callback per message. The topics of docs/interfaces.md are subscribed at once; any other topic is picked up
+when discovery sees it. Log times are sim time (the newest /clock), so the recording replays on sim time.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rclpy.node import Node
+
+from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+
+from .bag_io import BagWriter, message_class
+
+KNOWN_TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/usv/pose": "geometry_msgs/msg/PoseStamped",
+    "/usv/twist": "geometry_msgs/msg/TwistStamped",
+    "/usv/accel": "geometry_msgs/msg/AccelStamped",
+    "/usv/imu": "sensor_msgs/msg/Imu",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/arm/joint_velocity_command": "sensor_msgs/msg/JointState",
+    "/uncertainty_observer/time_constants": "sensor_msgs/msg/JointState",
+    "/gen3_sim/true_time_constants": "sensor_msgs/msg/JointState",
+    "/arm/end_effector_pose": "geometry_msgs/msg/PoseStamped",
+    "/arm/reference_pose": "geometry_msgs/msg/PoseStamped",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+class Recorder(Node):
+    def __init__(self, out_path: str | Path, context=None, discover_period_s: float = 0.25):
+        super().__init__("recorder", context=context)
+        self._writer = BagWriter(out_path)
+        self.mcap_path = self._writer.mcap_path
+        self.sim_time_ns = 0
+        self.messages = 0
+        self._subs = {}
+        from rosgraph_msgs.msg import Clock
+
+        self._clock_type = Clock
+        for topic, type_name in KNOWN_TOPICS.items():
+            self._subscribe(topic, type_name)
+        self.create_timer(discover_period_s, self._discover)
+
+    @property
+    def sim_time(self) -> float:
+        return self.sim_time_ns / 1e9
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        if topic in self._subs:
+            return
+        try:
+            cls = message_class(type_name)
+        except Exception:  # a type this machine has no Python class for: not recordable, say so once
+            self.get_logger().warning(f"not recording {topic}: unknown type {type_name}")
+            self._subs[topic] = None
+            return
+        self._writer.add_topic(topic, type_name)
+
+        def on_msg(data: bytes, topic=topic):
+            if topic == "/clock":
+                from rclpy.serialization import deserialize_message
+
+                self.sim_time_ns = max(self.sim_time_ns, stamp_to_ns(deserialize_message(data, self._clock_type).clock))
+            self._writer.write(topic, self.sim_time_ns, data)
+            self.messages += 1
+
+        self._subs[topic] = self.create_subscription(cls, topic, on_msg, reliable_qos(), raw=True)
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic not in self._subs and types and topic not in ("/rosout", "/parameter_events"):
+                self._subscribe(topic, types[0])
+
+    def close(self) -> None:
+        self._writer.close()
