@@ -1,0 +1,354 @@
+# Parameters of the arm_mpc_controller nodes (defaults = the nodes' Param tables in controller_node.py,
+# full descriptions there). Pass with --ros-args --params-file config/arm_mpc_controller.yaml.
+# The three nodes share every key; only the default `controller` differs.
+
+mpc_node:
+  ros__parameters:
+    # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
+    controller: "mpc"
+    # lockstep: wait for each tick's inputs (deterministic); realtime: answer each control-tick joint s...
+    mode: "lockstep"
+    # Control period t_c [s]; ticks are joint states stamped on multiples of it
+    t_c: 0.01
+    # Prediction horizon N_p [periods]
+    N_p: 20
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
+    N_c: 10
+    # MPC weight Q on the position error [1/m^2]
+    Q_pos: [2000.0, 2000.0, 2000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2]
+    Q_rot: [500.0, 500.0, 500.0]
+    # MPC weight Q on the end-effector velocity error [v; w]
+    Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
+    # MPC weight R on the command increments Δu [(s/rad)^2]
+    R: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Small MPC weight on u itself: damps null-space self-motion of the redundant arm
+    R_u: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
+    # Joint velocity limits u_max [rad/s] (Gen3 URDF)
+    u_max: [1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218]
+    # Joint acceleration limits [rad/s^2]; the command changes by at most a_max·t_c per period (Δu boun...
+    a_max: [5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0]
+    # OSQP time limit per solve [s]; 0 = none (deterministic lockstep); set e.g. 0.005 in real time
+    max_solve_time_s: 0.0
+    # OSQP iteration limit per solve
+    max_iter: 200
+    # OSQP absolute tolerance
+    eps_abs: 0.001
+    # OSQP relative tolerance
+    eps_rel: 0.001
+    # Nominal joint time constants T_m [s] (mpc_fixed_tm, and when the observer is absent)
+    T_m_nominal: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Observer T_m below this is clipped [s]
+    T_m_min: 0.005
+    # Observer T_m above this is clipped [s]
+    T_m_max: 1.0
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    predictor: "ar"
+    # AR model order (lags per DoF)
+    ar_order: 8
+    # AR sliding fit window [s]
+    ar_window_s: 20.0
+    # Grid the base history is resampled on for the AR model [s]
+    ar_sample_period_s: 0.02
+    # AR refit interval [s]
+    ar_refit_interval_s: 1.0
+    # AR ridge weight (relative to the normal matrix's mean diagonal)
+    ar_ridge: 1.0e-06
+    # History needed before the first AR fit [s] (constant velocity until then)
+    ar_min_fit_s: 2.0
+    # Circle centre in world [m]
+    reference_center_world: [0.0, 0.0, 0.8]
+    # Circle radius [m]
+    reference_radius: 0.5
+    # Circle period [s]
+    reference_period: 20.0
+    # Circle angle at t = 0 [rad]
+    reference_start_angle: 0.0
+    # Plate yaw: follow (circle angle + offset) or fixed (offset)
+    reference_yaw_mode: "follow"
+    # Plate yaw offset [rad]
+    reference_yaw_offset: 0.0
+    # full: hold the world pose; attitude_only: the circle rides with the vessel's translation
+    compensate: "full"
+    # base_link position in the usv frame [m] (same as the sim)
+    base_offset_xyz: [0.0, 0.0, 0.3]
+    # base_link roll-pitch-yaw in the usv frame [rad]
+    base_offset_rpy: [0.0, 0.0, 0.0]
+    # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
+    ik_gain_pos: 50.0
+    # Jacobian-transpose IK gain on the rotation error
+    ik_gain_rot: 7.5
+    # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
+    dls_gain: 5.0
+    # DLS damping λ [m]
+    dls_damping: 0.02
+    # DLS: λ grows as the manipulability falls below this (0 = fixed λ)
+    dls_manipulability_threshold: 0.0
+    # Joint states in
+    joint_states_topic: "/joint_states"
+    # Base pose in (PoseStamped, world)
+    usv_pose_topic: "/usv/pose"
+    # Base twist in (TwistStamped, usv body frame)
+    usv_twist_topic: "/usv/twist"
+    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    usv_accel_topic: "/usv/accel"
+    # Observer T_m in (JointState, position = T_m)
+    time_constants_topic: "/uncertainty_observer/time_constants"
+    # Joint velocity command out (JointState)
+    command_topic: "/arm/joint_velocity_command"
+    # Reference pose out (PoseStamped, world)
+    reference_pose_topic: "/arm/reference_pose"
+    # Diagnostics out
+    diagnostics_topic: "/diagnostics"
+    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    forward_controller_name: ""
+    # Wall time a tick waits for T_m / base before going on without it [s]
+    lockstep_input_timeout_s: 2.0
+    # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
+    joint_state_timeout_s: 0.1
+    # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]
+    base_timeout_s: 0.2
+    # Wall period of the watchdog / timeout re-check [s]
+    watchdog_period_s: 0.05
+    # Wall period of /diagnostics [s]
+    diagnostics_period_s: 1.0
+    # Bag with the base motion the oracle reads the future from (controller oracle)
+    oracle_bag_path: ""
+    # The player's start_offset for that bag [s] (sim time 0 = bag-relative time offset)
+    oracle_start_offset_s: 0.0
+    # Base-motion topic of that bag; empty = the player's default choice
+    oracle_base_topic: ""
+
+ik_node:
+  ros__parameters:
+    # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
+    controller: "ik"
+    # lockstep: wait for each tick's inputs (deterministic); realtime: answer each control-tick joint s...
+    mode: "lockstep"
+    # Control period t_c [s]; ticks are joint states stamped on multiples of it
+    t_c: 0.01
+    # Prediction horizon N_p [periods]
+    N_p: 20
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
+    N_c: 10
+    # MPC weight Q on the position error [1/m^2]
+    Q_pos: [2000.0, 2000.0, 2000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2]
+    Q_rot: [500.0, 500.0, 500.0]
+    # MPC weight Q on the end-effector velocity error [v; w]
+    Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
+    # MPC weight R on the command increments Δu [(s/rad)^2]
+    R: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Small MPC weight on u itself: damps null-space self-motion of the redundant arm
+    R_u: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
+    # Joint velocity limits u_max [rad/s] (Gen3 URDF)
+    u_max: [1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218]
+    # Joint acceleration limits [rad/s^2]; the command changes by at most a_max·t_c per period (Δu boun...
+    a_max: [5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0]
+    # OSQP time limit per solve [s]; 0 = none (deterministic lockstep); set e.g. 0.005 in real time
+    max_solve_time_s: 0.0
+    # OSQP iteration limit per solve
+    max_iter: 200
+    # OSQP absolute tolerance
+    eps_abs: 0.001
+    # OSQP relative tolerance
+    eps_rel: 0.001
+    # Nominal joint time constants T_m [s] (mpc_fixed_tm, and when the observer is absent)
+    T_m_nominal: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Observer T_m below this is clipped [s]
+    T_m_min: 0.005
+    # Observer T_m above this is clipped [s]
+    T_m_max: 1.0
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    predictor: "ar"
+    # AR model order (lags per DoF)
+    ar_order: 8
+    # AR sliding fit window [s]
+    ar_window_s: 20.0
+    # Grid the base history is resampled on for the AR model [s]
+    ar_sample_period_s: 0.02
+    # AR refit interval [s]
+    ar_refit_interval_s: 1.0
+    # AR ridge weight (relative to the normal matrix's mean diagonal)
+    ar_ridge: 1.0e-06
+    # History needed before the first AR fit [s] (constant velocity until then)
+    ar_min_fit_s: 2.0
+    # Circle centre in world [m]
+    reference_center_world: [0.0, 0.0, 0.8]
+    # Circle radius [m]
+    reference_radius: 0.5
+    # Circle period [s]
+    reference_period: 20.0
+    # Circle angle at t = 0 [rad]
+    reference_start_angle: 0.0
+    # Plate yaw: follow (circle angle + offset) or fixed (offset)
+    reference_yaw_mode: "follow"
+    # Plate yaw offset [rad]
+    reference_yaw_offset: 0.0
+    # full: hold the world pose; attitude_only: the circle rides with the vessel's translation
+    compensate: "full"
+    # base_link position in the usv frame [m] (same as the sim)
+    base_offset_xyz: [0.0, 0.0, 0.3]
+    # base_link roll-pitch-yaw in the usv frame [rad]
+    base_offset_rpy: [0.0, 0.0, 0.0]
+    # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
+    ik_gain_pos: 50.0
+    # Jacobian-transpose IK gain on the rotation error
+    ik_gain_rot: 7.5
+    # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
+    dls_gain: 5.0
+    # DLS damping λ [m]
+    dls_damping: 0.02
+    # DLS: λ grows as the manipulability falls below this (0 = fixed λ)
+    dls_manipulability_threshold: 0.0
+    # Joint states in
+    joint_states_topic: "/joint_states"
+    # Base pose in (PoseStamped, world)
+    usv_pose_topic: "/usv/pose"
+    # Base twist in (TwistStamped, usv body frame)
+    usv_twist_topic: "/usv/twist"
+    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    usv_accel_topic: "/usv/accel"
+    # Observer T_m in (JointState, position = T_m)
+    time_constants_topic: "/uncertainty_observer/time_constants"
+    # Joint velocity command out (JointState)
+    command_topic: "/arm/joint_velocity_command"
+    # Reference pose out (PoseStamped, world)
+    reference_pose_topic: "/arm/reference_pose"
+    # Diagnostics out
+    diagnostics_topic: "/diagnostics"
+    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    forward_controller_name: ""
+    # Wall time a tick waits for T_m / base before going on without it [s]
+    lockstep_input_timeout_s: 2.0
+    # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
+    joint_state_timeout_s: 0.1
+    # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]
+    base_timeout_s: 0.2
+    # Wall period of the watchdog / timeout re-check [s]
+    watchdog_period_s: 0.05
+    # Wall period of /diagnostics [s]
+    diagnostics_period_s: 1.0
+    # Bag with the base motion the oracle reads the future from (controller oracle)
+    oracle_bag_path: ""
+    # The player's start_offset for that bag [s] (sim time 0 = bag-relative time offset)
+    oracle_start_offset_s: 0.0
+    # Base-motion topic of that bag; empty = the player's default choice
+    oracle_base_topic: ""
+
+dls_node:
+  ros__parameters:
+    # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
+    controller: "dls"
+    # lockstep: wait for each tick's inputs (deterministic); realtime: answer each control-tick joint s...
+    mode: "lockstep"
+    # Control period t_c [s]; ticks are joint states stamped on multiples of it
+    t_c: 0.01
+    # Prediction horizon N_p [periods]
+    N_p: 20
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
+    N_c: 10
+    # MPC weight Q on the position error [1/m^2]
+    Q_pos: [2000.0, 2000.0, 2000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2]
+    Q_rot: [500.0, 500.0, 500.0]
+    # MPC weight Q on the end-effector velocity error [v; w]
+    Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
+    # MPC weight R on the command increments Δu [(s/rad)^2]
+    R: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Small MPC weight on u itself: damps null-space self-motion of the redundant arm
+    R_u: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
+    # Joint velocity limits u_max [rad/s] (Gen3 URDF)
+    u_max: [1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218]
+    # Joint acceleration limits [rad/s^2]; the command changes by at most a_max·t_c per period (Δu boun...
+    a_max: [5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0]
+    # OSQP time limit per solve [s]; 0 = none (deterministic lockstep); set e.g. 0.005 in real time
+    max_solve_time_s: 0.0
+    # OSQP iteration limit per solve
+    max_iter: 200
+    # OSQP absolute tolerance
+    eps_abs: 0.001
+    # OSQP relative tolerance
+    eps_rel: 0.001
+    # Nominal joint time constants T_m [s] (mpc_fixed_tm, and when the observer is absent)
+    T_m_nominal: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # Observer T_m below this is clipped [s]
+    T_m_min: 0.005
+    # Observer T_m above this is clipped [s]
+    T_m_max: 1.0
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    predictor: "ar"
+    # AR model order (lags per DoF)
+    ar_order: 8
+    # AR sliding fit window [s]
+    ar_window_s: 20.0
+    # Grid the base history is resampled on for the AR model [s]
+    ar_sample_period_s: 0.02
+    # AR refit interval [s]
+    ar_refit_interval_s: 1.0
+    # AR ridge weight (relative to the normal matrix's mean diagonal)
+    ar_ridge: 1.0e-06
+    # History needed before the first AR fit [s] (constant velocity until then)
+    ar_min_fit_s: 2.0
+    # Circle centre in world [m]
+    reference_center_world: [0.0, 0.0, 0.8]
+    # Circle radius [m]
+    reference_radius: 0.5
+    # Circle period [s]
+    reference_period: 20.0
+    # Circle angle at t = 0 [rad]
+    reference_start_angle: 0.0
+    # Plate yaw: follow (circle angle + offset) or fixed (offset)
+    reference_yaw_mode: "follow"
+    # Plate yaw offset [rad]
+    reference_yaw_offset: 0.0
+    # full: hold the world pose; attitude_only: the circle rides with the vessel's translation
+    compensate: "full"
+    # base_link position in the usv frame [m] (same as the sim)
+    base_offset_xyz: [0.0, 0.0, 0.3]
+    # base_link roll-pitch-yaw in the usv frame [rad]
+    base_offset_rpy: [0.0, 0.0, 0.0]
+    # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
+    ik_gain_pos: 50.0
+    # Jacobian-transpose IK gain on the rotation error
+    ik_gain_rot: 7.5
+    # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
+    dls_gain: 5.0
+    # DLS damping λ [m]
+    dls_damping: 0.02
+    # DLS: λ grows as the manipulability falls below this (0 = fixed λ)
+    dls_manipulability_threshold: 0.0
+    # Joint states in
+    joint_states_topic: "/joint_states"
+    # Base pose in (PoseStamped, world)
+    usv_pose_topic: "/usv/pose"
+    # Base twist in (TwistStamped, usv body frame)
+    usv_twist_topic: "/usv/twist"
+    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    usv_accel_topic: "/usv/accel"
+    # Observer T_m in (JointState, position = T_m)
+    time_constants_topic: "/uncertainty_observer/time_constants"
+    # Joint velocity command out (JointState)
+    command_topic: "/arm/joint_velocity_command"
+    # Reference pose out (PoseStamped, world)
+    reference_pose_topic: "/arm/reference_pose"
+    # Diagnostics out
+    diagnostics_topic: "/diagnostics"
+    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    forward_controller_name: ""
+    # Wall time a tick waits for T_m / base before going on without it [s]
+    lockstep_input_timeout_s: 2.0
+    # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
+    joint_state_timeout_s: 0.1
+    # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]
+    base_timeout_s: 0.2
+    # Wall period of the watchdog / timeout re-check [s]
+    watchdog_period_s: 0.05
+    # Wall period of /diagnostics [s]
+    diagnostics_period_s: 1.0
+    # Bag with the base motion the oracle reads the future from (controller oracle)
+    oracle_bag_path: ""
+    # The player's start_offset for that bag [s] (sim time 0 = bag-relative time offset)
+    oracle_start_offset_s: 0.0
+    # Base-motion topic of that bag; empty = the player's default choice
+    oracle_base_topic: ""

@@ -1,0 +1,622 @@
+"""ROS wrapper of the control laws: mpc_node, ik_node, dls_node (one class, the default `controller` differs).
+
+Only ROS here: parameters, subscriptions, the lockstep bookkeeping (docs/interfaces.md §Lockstep 4), the
+watchdog, publishing. The law itself is arm_mpc_controller.controllers.Controller.
+
+Lockstep: tick k (stamp t_k, a multiple of t_c) is computed once the node holds
+  * the joint state stamped t_k,
+  * T_m stamped t_k, if the law uses T_m and the observer is alive (never heard for lockstep_input_timeout_s of
+    wall time after the first tick started waiting, or silent for that long → last/nominal T_m, flagged),
+  * pose AND twist samples stamped >= t_k (each topic is in order, so every sample <= t_k has then arrived);
+    after lockstep_input_timeout_s of wall time it computes anyway and the watchdog judges the base's age.
+Only base samples stamped <= t_k are given to the law. Ticks are computed in stamp order, so the result does not
+depend on the order in which messages of different topics arrive. Nothing blocks: every callback stores its
+message and calls _try_compute(); a wall-clock timer re-tries (for the timeouts) and runs the watchdog.
+Real time: each joint state that starts a new control period is computed at once with the latest inputs.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from gen3_sim.model import ACCELERATION_LIMITS
+from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, declare, diagnostic_array, each, non_negative,
+                                 ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
+
+from .controllers import KINDS, Controller, ControllerConfig
+from .mpc import _GEN3_U_MAX, MPCParams
+from .predictor import PredictorParams
+from .reference import BaseOffset, ReferenceParams, matrix_to_quat
+
+# Halt reasons: the status code in /diagnostics ('halt_code') for each reason the node commands zero velocity.
+HALT_NONE, HALT_NO_BASE, HALT_BASE_STALE, HALT_JOINT_STATE_STALE, HALT_BAD_JOINT_STATE = 0, 1, 2, 3, 4
+HALT_NAMES = {HALT_NONE: "none", HALT_NO_BASE: "no_base_motion", HALT_BASE_STALE: "base_motion_stale",
+              HALT_JOINT_STATE_STALE: "joint_states_stale", HALT_BAD_JOINT_STATE: "bad_joint_state"}
+
+
+def _int_at_least(lo):
+    return lambda v: None if isinstance(v, int) and v >= lo else f"an integer >= {lo}"
+
+
+def _list_pos(n):
+    return each(positive, n)
+
+
+def _list_nonneg(n):
+    return each(non_negative, n)
+
+
+def _vec3(v):
+    return None if len(v) == 3 and all(math.isfinite(x) for x in v) else "a list of 3 numbers"
+
+
+PARAMS: dict[str, Param] = {
+    "controller": Param("mpc", "Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + "
+                        "velocity feed-forward), mpc (AR prediction + observer T_m), mpc_fixed_tm (nominal T_m), "
+                        "oracle (MPC with the TRUE future base motion from oracle_bag_path: not realisable)",
+                        one_of(*KINDS)),
+    "mode": Param("lockstep", "lockstep: wait for each tick's inputs (deterministic); realtime: answer each "
+                  "control-tick joint state at once with the latest inputs", one_of("lockstep", "realtime")),
+    # -- MPC (paper eqs. 5-8) ---------------------------------------------------------------------
+    "t_c": Param(0.01, "Control period t_c [s]; ticks are joint states stamped on multiples of it", positive),
+    "N_p": Param(20, "Prediction horizon N_p [periods]", _int_at_least(1)),
+    "N_c": Param(10, "Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it", _int_at_least(1)),
+    "Q_pos": Param([2000.0, 2000.0, 2000.0], "MPC weight Q on the position error [1/m^2]", _list_nonneg(3)),
+    "Q_rot": Param([500.0, 500.0, 500.0], "MPC weight Q on the rotation-vector error [1/rad^2]", _list_nonneg(3)),
+    "Q_vel": Param([20.0, 20.0, 20.0, 5.0, 5.0, 5.0], "MPC weight Q on the end-effector velocity error [v; w]",
+                   _list_nonneg(6)),
+    "R": Param([0.05] * 7, "MPC weight R on the command increments Δu [(s/rad)^2]", _list_pos(7)),
+    "R_u": Param([1e-3] * 7, "Small MPC weight on u itself: damps null-space self-motion of the redundant arm",
+                 _list_nonneg(7)),
+    "u_max": Param(list(_GEN3_U_MAX), "Joint velocity limits u_max [rad/s] (Gen3 URDF)", _list_pos(7)),
+    "a_max": Param([float(x) for x in ACCELERATION_LIMITS], "Joint acceleration limits [rad/s^2]; the command "
+                   "changes by at most a_max·t_c per period (Δu bound), for every law", _list_pos(7)),
+    "max_solve_time_s": Param(0.0, "OSQP time limit per solve [s]; 0 = none (deterministic lockstep); set e.g. "
+                              "0.005 in real time", non_negative),
+    "max_iter": Param(200, "OSQP iteration limit per solve", _int_at_least(1)),
+    "eps_abs": Param(1e-3, "OSQP absolute tolerance", positive),
+    "eps_rel": Param(1e-3, "OSQP relative tolerance", positive),
+    "T_m_nominal": Param([0.05] * 7, "Nominal joint time constants T_m [s] (mpc_fixed_tm, and when the "
+                         "observer is absent)", _list_pos(7)),
+    "T_m_min": Param(0.005, "Observer T_m below this is clipped [s]", positive),
+    "T_m_max": Param(1.0, "Observer T_m above this is clipped [s]", positive),
+    # -- predictor ------------------------------------------------------------------------------
+    "predictor": Param("ar", "Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)",
+                       one_of("ar", "hold", "cv")),
+    "ar_order": Param(8, "AR model order (lags per DoF)", _int_at_least(1)),
+    "ar_window_s": Param(20.0, "AR sliding fit window [s]", positive),
+    "ar_sample_period_s": Param(0.02, "Grid the base history is resampled on for the AR model [s]", positive),
+    "ar_refit_interval_s": Param(1.0, "AR refit interval [s]", positive),
+    "ar_ridge": Param(1e-6, "AR ridge weight (relative to the normal matrix's mean diagonal)", non_negative),
+    "ar_min_fit_s": Param(2.0, "History needed before the first AR fit [s] (constant velocity until then)",
+                          positive),
+    # -- reference ------------------------------------------------------------------------------
+    "reference_center_world": Param([0.0, 0.0, 0.8], "Circle centre in world [m]", _vec3),
+    "reference_radius": Param(0.5, "Circle radius [m]", non_negative),
+    "reference_period": Param(20.0, "Circle period [s]", positive),
+    "reference_start_angle": Param(0.0, "Circle angle at t = 0 [rad]", lambda v: None if math.isfinite(v)
+                                   else "a finite number"),
+    "reference_yaw_mode": Param("follow", "Plate yaw: follow (circle angle + offset) or fixed (offset)",
+                                one_of("follow", "fixed")),
+    "reference_yaw_offset": Param(0.0, "Plate yaw offset [rad]", lambda v: None if math.isfinite(v)
+                                  else "a finite number"),
+    "compensate": Param("full", "full: hold the world pose; attitude_only: the circle rides with the vessel's "
+                        "translation", one_of("full", "attitude_only")),
+    "base_offset_xyz": Param([0.0, 0.0, 0.3], "base_link position in the usv frame [m] (same as the sim)", _vec3),
+    "base_offset_rpy": Param([0.0, 0.0, 0.0], "base_link roll-pitch-yaw in the usv frame [rad]", _vec3),
+    # -- baselines ------------------------------------------------------------------------------
+    "ik_gain_pos": Param(50.0, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative),
+    "ik_gain_rot": Param(7.5, "Jacobian-transpose IK gain on the rotation error", non_negative),
+    "dls_gain": Param(5.0, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative),
+    "dls_damping": Param(0.02, "DLS damping λ [m]", non_negative),
+    "dls_manipulability_threshold": Param(0.0, "DLS: λ grows as the manipulability falls below this (0 = fixed λ)",
+                                          non_negative),
+    # -- topics ---------------------------------------------------------------------------------
+    "joint_states_topic": Param("/joint_states", "Joint states in"),
+    "usv_pose_topic": Param("/usv/pose", "Base pose in (PoseStamped, world)"),
+    "usv_twist_topic": Param("/usv/twist", "Base twist in (TwistStamped, usv body frame)"),
+    "usv_accel_topic": Param("/usv/accel", "Base acceleration in (AccelStamped; checked and counted, the laws "
+                             "use pose and twist)"),
+    "time_constants_topic": Param("/uncertainty_observer/time_constants", "Observer T_m in (JointState, "
+                                  "position = T_m)"),
+    "command_topic": Param("/arm/joint_velocity_command", "Joint velocity command out (JointState)"),
+    "reference_pose_topic": Param("/arm/reference_pose", "Reference pose out (PoseStamped, world)"),
+    "diagnostics_topic": Param("/diagnostics", "Diagnostics out"),
+    "forward_controller_name": Param("", "If set, also publish Float64MultiArray on /<name>/commands "
+                                     "(ros2_control forward velocity controller); empty = off"),
+    # -- timing ---------------------------------------------------------------------------------
+    "lockstep_input_timeout_s": Param(2.0, "Wall time a tick waits for T_m / base before going on without it [s]",
+                                      positive),
+    "joint_state_timeout_s": Param(0.1, "Joint states older than this (sim time behind the newest; wall time in "
+                                   "realtime) → zero command [s]", positive),
+    "base_timeout_s": Param(0.2, "Base motion older than this (sim time of the tick; wall time in realtime) → "
+                            "zero command [s]", positive),
+    "watchdog_period_s": Param(0.05, "Wall period of the watchdog / timeout re-check [s]", positive),
+    "diagnostics_period_s": Param(1.0, "Wall period of /diagnostics [s]", positive),
+    # -- oracle ---------------------------------------------------------------------------------
+    "oracle_bag_path": Param("", "Bag with the base motion the oracle reads the future from (controller oracle)"),
+    "oracle_start_offset_s": Param(0.0, "The player's start_offset for that bag [s] (sim time 0 = bag-relative "
+                                   "time offset)", non_negative),
+    "oracle_base_topic": Param("", "Base-motion topic of that bag; empty = the player's default choice"),
+}
+
+DEFAULT_CONTROLLER = {"mpc_node": "mpc", "ik_node": "ik", "dls_node": "dls"}
+
+
+def spec_for(node_name: str) -> dict[str, Param]:
+    spec = dict(PARAMS)
+    p = spec["controller"]
+    spec["controller"] = Param(DEFAULT_CONTROLLER.get(node_name, "mpc"), p.description, p.check)
+    return spec
+
+
+def config_from_params(v: dict) -> ControllerConfig:
+    """Controller configuration from validated parameter values (ValueError on inconsistent ones)."""
+    if v["N_c"] > v["N_p"]:
+        raise ValueError(f"parameter 'N_c' is {v['N_c']}; expected <= N_p ({v['N_p']})")
+    if v["T_m_min"] >= v["T_m_max"]:
+        raise ValueError(f"parameter 'T_m_min' is {v['T_m_min']}; expected < T_m_max ({v['T_m_max']})")
+    if v["controller"] == "oracle" and not v["oracle_bag_path"]:
+        raise ValueError("controller 'oracle' needs parameter 'oracle_bag_path' (the bag the player replays)")
+    t_c = v["t_c"]
+    if abs(round(t_c * 1e9) - t_c * 1e9) > 1e-3:
+        raise ValueError(f"parameter 't_c' is {t_c}; expected a whole number of nanoseconds")
+    mpc = MPCParams(N_p=v["N_p"], N_c=v["N_c"], t_c=t_c, Q_pos=v["Q_pos"], Q_rot=v["Q_rot"], Q_vel=v["Q_vel"],
+                    R=v["R"], R_u=v["R_u"], u_max=v["u_max"],
+                    du_max=[a * t_c for a in v["a_max"]], max_solve_time_s=v["max_solve_time_s"],
+                    max_iter=v["max_iter"], eps_abs=v["eps_abs"], eps_rel=v["eps_rel"])
+    pred = PredictorParams(kind=v["predictor"], order=v["ar_order"], window_s=v["ar_window_s"],
+                           sample_period_s=v["ar_sample_period_s"], refit_interval_s=v["ar_refit_interval_s"],
+                           ridge=v["ar_ridge"], min_fit_s=min(v["ar_min_fit_s"], v["ar_window_s"]))
+    ref = ReferenceParams(center_world=tuple(v["reference_center_world"]), radius=v["reference_radius"],
+                          period=v["reference_period"], start_angle=v["reference_start_angle"],
+                          yaw_mode=v["reference_yaw_mode"], yaw_offset=v["reference_yaw_offset"],
+                          compensate=v["compensate"])
+    return ControllerConfig(
+        kind=v["controller"], mpc=mpc, predictor=pred, reference=ref,
+        base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
+        T_m_nominal=tuple(v["T_m_nominal"]), T_m_min=v["T_m_min"], T_m_max=v["T_m_max"],
+        ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
+
+
+def baseline_kwargs(kind: str, v: dict) -> dict:
+    """Keyword arguments of the baselines' constructors from the node's parameters (bounds: the MPC's)."""
+    du = [a * v["t_c"] for a in v["a_max"]]
+    if kind == "ik":
+        return dict(gain_pos=v["ik_gain_pos"], gain_rot=v["ik_gain_rot"], u_max=v["u_max"], du_max=du)
+    return dict(gain=v["dls_gain"], damping=v["dls_damping"], u_max=v["u_max"], du_max=du,
+                manipulability_threshold=v["dls_manipulability_threshold"])
+
+
+def load_oracle_track(v: dict):
+    """(track, time offset) of the oracle: track time = sim time + offset."""
+    from usv_motion_player.base_motion import load_base_motion
+
+    track = load_base_motion(v["oracle_bag_path"], base_topic=v["oracle_base_topic"] or None)
+    return track, v["oracle_start_offset_s"]  # BaseMotionTrack.bag_time: t_track = t_sim + start_offset
+
+
+def _finite(seq) -> bool:
+    return all(math.isfinite(x) for x in seq)
+
+
+class DurationHistogram:
+    """Percentiles of every solve time of a run in bounded memory: log-spaced bins, 0.2 % wide, 1 us .. 10 s."""
+
+    def __init__(self, lo_ms: float = 1e-3, hi_ms: float = 1e4, bins: int = 8000):
+        self._log_lo, self._log_hi = math.log(lo_ms), math.log(hi_ms)
+        self._counts = np.zeros(bins + 2, dtype=np.int64)  # under- and overflow at the ends
+        self._n = 0
+
+    def add(self, ms: float) -> None:
+        if not math.isfinite(ms):
+            return
+        bins = len(self._counts) - 2
+        x = (math.log(max(ms, 1e-12)) - self._log_lo) / (self._log_hi - self._log_lo)
+        self._counts[min(max(int(x * bins) + 1, 0), bins + 1)] += 1
+        self._n += 1
+
+    def percentile(self, pct: float) -> float:
+        if self._n == 0:
+            return float("nan")
+        i = int(np.searchsorted(np.cumsum(self._counts), math.ceil(self._n * pct / 100.0)))
+        bins = len(self._counts) - 2
+        frac = (min(max(i, 1), bins) - 0.5) / bins  # bin centre
+        return float(math.exp(self._log_lo + frac * (self._log_hi - self._log_lo)))
+
+
+class ControllerNode(Node):
+    """One node for every law kind (see the module docstring for the protocol)."""
+
+    def __init__(self, node_name: str = "mpc_node", **kwargs):
+        super().__init__(node_name, **kwargs)
+        spec = spec_for(node_name)
+        self.p = v = declare(self, spec)
+        try:
+            cfg = config_from_params(v)
+        except ValueError as e:
+            raise ParameterError(f"node '{node_name}': {e}") from None
+        track, offset = None, 0.0
+        if cfg.kind == "oracle":
+            try:
+                track, offset = load_oracle_track(v)
+            except Exception as e:  # whatever the bag reader says, the user gets one line
+                raise ParameterError(f"node '{node_name}': cannot read oracle_bag_path "
+                                     f"'{v['oracle_bag_path']}': {e}") from None
+        self.controller = Controller(cfg, oracle_track=track, oracle_time_offset=offset)
+        self.joint_names = list(self.controller.model.joint_names)
+        self.lockstep = v["mode"] == "lockstep"
+        self.t_c_ns = int(round(v["t_c"] * 1e9))
+        self._timeout_wall = v["lockstep_input_timeout_s"]
+        self._js_timeout_ns = int(v["joint_state_timeout_s"] * 1e9)
+        self._base_timeout_ns = int(v["base_timeout_s"] * 1e9)
+        self._wall = time.monotonic
+        self.exit_code = 0
+
+        # --- state -----------------------------------------------------------------------------
+        self._ticks: dict[int, tuple | None] = {}   # tick stamp -> (q, qd), None = a bad joint state
+        self._last_tick_ns = -1                     # newest answered tick
+        self._last_tick_index = -1                  # realtime: control period of the newest answered tick
+        self._newest_js_ns = -1
+        self._js_wall = None
+        self._tm: dict[int, np.ndarray | None] = {}  # T_m by stamp (None = a rejected message)
+        self._tm_last = None
+        self._tm_wall = None
+        self._observer_absent = False
+        self._base: dict[int, dict] = {}            # stamp -> {'pose': (p, q), 'twist': (v, w)}
+        self._pose_max_ns = -1
+        self._twist_max_ns = -1
+        self._base_fed_ns = -1
+        self._base_wall = None
+        self._wait_k = None
+        self._wait_since = 0.0
+        self._last_msgs = None                      # the messages answering the newest tick (for resends)
+        self.halt = HALT_NONE
+        self._last_status = "none"
+        self._last_info: dict = {}
+        self.counts = {k: 0 for k in (
+            "ticks", "halted_ticks", "rejected_joint_states", "rejected_base", "rejected_accel", "rejected_T_m",
+            "future_base_held", "base_wait_timeouts", "T_m_wait_timeouts", "T_m_stale_ticks", "resent_commands",
+            "late_joint_states", "skipped_ticks", "fallbacks")}
+        self._solve_ms = []
+        self._solve_hist = DurationHistogram()
+
+        # --- ROS I/O ---------------------------------------------------------------------------
+        from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        qos = reliable_qos()
+        self.pub_cmd = self.create_publisher(JointState, v["command_topic"], qos)
+        self.pub_ref = self.create_publisher(PoseStamped, v["reference_pose_topic"], qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, v["diagnostics_topic"], qos)
+        self.pub_fwd = None
+        if v["forward_controller_name"]:
+            name = v["forward_controller_name"].strip("/")
+            self.pub_fwd = self.create_publisher(Float64MultiArray, f"/{name}/commands", qos)
+        self._JointState, self._PoseStamped, self._F64 = JointState, PoseStamped, Float64MultiArray
+        self.create_subscription(JointState, v["joint_states_topic"], self._on_joint_state, qos)
+        self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, qos)
+        self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, qos)
+        self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, qos)
+        self.create_subscription(JointState, v["time_constants_topic"], self._on_time_constants, qos)
+        # Wall-clock timers: in lockstep sim time stands still while the node waits.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(v["watchdog_period_s"], self._on_watchdog, clock=steady)
+        self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"controller '{cfg.kind}' in {v['mode']} mode, t_c={v['t_c']} s, N_p={v['N_p']}, N_c={v['N_c']}"
+            + (" — ORACLE: reads the future base motion from the bag (not realisable)" if cfg.kind == "oracle"
+               else ""))
+
+    # ------------------------------------------------------------------------------------------
+    # Callbacks: store, then try to compute
+    # ------------------------------------------------------------------------------------------
+    def _on_joint_state(self, msg):
+        ns = stamp_to_ns(msg.header.stamp)
+        self._js_wall = self._wall()
+        if ns > self._newest_js_ns:
+            self._newest_js_ns = ns
+        idx = {n: i for i, n in enumerate(msg.name)}
+        q = qd = None
+        try:
+            sel = [idx[n] for n in self.joint_names]
+            q = np.array([msg.position[i] for i in sel], dtype=float)
+            qd = np.array([msg.velocity[i] for i in sel], dtype=float)
+            good = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
+        except (KeyError, IndexError):
+            good = False
+        if not good:
+            self.counts["rejected_joint_states"] += 1
+            self._warn_throttled("rejected a joint state (missing joints or non-finite values)")
+        if self.lockstep:
+            if ns % self.t_c_ns != 0:
+                return
+            if ns <= self._last_tick_ns:
+                if ns == self._last_tick_ns and self._last_msgs is not None:
+                    self._publish(*self._last_msgs)  # the sim re-sent the tick: it may have missed our answer
+                    self.counts["resent_commands"] += 1
+                return
+            self._ticks[ns] = (q, qd) if good else None
+        else:
+            index = ns // self.t_c_ns
+            if index <= self._last_tick_index:
+                return
+            self.counts["skipped_ticks"] += len(self._ticks)
+            self._ticks = {ns: (q, qd) if good else None}  # real time: only the newest tick matters
+        self._try_compute()
+
+    def _on_pose(self, msg):
+        ns = stamp_to_ns(msg.header.stamp)
+        self._pose_max_ns = max(self._pose_max_ns, ns)
+        p, o = msg.pose.position, msg.pose.orientation
+        vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+        if not _finite(vals) or (o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) < 1e-12:
+            self.counts["rejected_base"] += 1
+            self._warn_throttled("rejected a base pose (non-finite or zero quaternion)")
+        elif ns > self._base_fed_ns:
+            self._base.setdefault(ns, {})["pose"] = (np.array(vals[:3]), np.array(vals[3:]))
+        self._try_compute()
+
+    def _on_twist(self, msg):
+        ns = stamp_to_ns(msg.header.stamp)
+        self._twist_max_ns = max(self._twist_max_ns, ns)
+        lin, ang = msg.twist.linear, msg.twist.angular
+        vals = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+        if not _finite(vals):
+            self.counts["rejected_base"] += 1
+            self._warn_throttled("rejected a base twist (non-finite)")
+        elif ns > self._base_fed_ns:
+            self._base.setdefault(ns, {})["twist"] = (np.array(vals[:3]), np.array(vals[3:]))
+        self._try_compute()
+
+    def _on_accel(self, msg):
+        a, b = msg.accel.linear, msg.accel.angular
+        if not _finite((a.x, a.y, a.z, b.x, b.y, b.z)):
+            self.counts["rejected_accel"] += 1
+            self._warn_throttled("rejected a base acceleration (non-finite)")
+
+    def _on_time_constants(self, msg):
+        ns = stamp_to_ns(msg.header.stamp)
+        self._tm_wall = self._wall()
+        self._observer_absent = False
+        idx = {n: i for i, n in enumerate(msg.name)}
+        try:
+            tm = np.array([msg.position[idx[n]] for n in self.joint_names], dtype=float)
+            good = bool(np.all(np.isfinite(tm)) and np.all(tm > 0))
+        except (KeyError, IndexError):
+            good = False
+        if not good:
+            self.counts["rejected_T_m"] += 1
+            self._warn_throttled("rejected a T_m message (missing joints, non-finite or non-positive values)")
+            tm = None
+        if ns > self._last_tick_ns:
+            self._tm[ns] = tm
+        if tm is not None:
+            self._tm_last = (ns, tm)
+        self._try_compute()
+
+    def _on_watchdog(self):
+        self._try_compute()
+        if not self.lockstep and self._js_wall is not None and self.halt != HALT_JOINT_STATE_STALE:
+            if self._wall() - self._js_wall > self.p["joint_state_timeout_s"]:
+                # real time: the sim went silent; stop the arm (stamped with the newest joint state we had)
+                self._halt_publish(max(self._newest_js_ns, 0), HALT_JOINT_STATE_STALE)
+
+    # ------------------------------------------------------------------------------------------
+    # Lockstep bookkeeping
+    # ------------------------------------------------------------------------------------------
+    def _try_compute(self):
+        while self._ticks:
+            k = min(self._ticks)
+            ok = self._ready(k)
+            if not ok:
+                return
+            self._compute(k)
+
+    def _ready(self, k: int) -> bool:
+        if not self.lockstep:
+            return True
+        now = self._wall()
+        if self._wait_k != k:
+            self._wait_k, self._wait_since = k, now
+        timed_out = now - self._wait_since >= self._timeout_wall
+        base_ok = (not self.controller.needs_base) or (self._pose_max_ns >= k and self._twist_max_ns >= k)
+        if not base_ok and not timed_out:
+            return False
+        if not base_ok:
+            self.counts["base_wait_timeouts"] += 1
+        if self.controller.uses_T_m and k not in self._tm:
+            alive = (self._tm_wall is not None and now - self._tm_wall < self._timeout_wall)
+            if self._tm_wall is None and not self._observer_absent and not timed_out:
+                return False  # never heard yet: give it one timeout to appear
+            if alive and not timed_out:
+                return False
+            if self._tm_wall is None:
+                self._observer_absent = True
+            self.counts["T_m_wait_timeouts"] += int(timed_out)
+        return True
+
+    def _feed_base(self, k: int):
+        """Give the law every complete base sample with stamp <= k, in stamp order."""
+        for s in sorted(x for x in self._base if x <= k):
+            d = self._base.pop(s)
+            if "pose" not in d:
+                continue
+            p, q = d["pose"]
+            v, w = d.get("twist", (None, None))
+            if self.controller.add_base_sample(s * 1e-9, p, q, v, w):
+                self._base_fed_ns = s
+                self._base_wall = self._wall()
+        self.counts["future_base_held"] = sum(1 for x in self._base if x > k)
+
+    def _pick_T_m(self, k: int):
+        tm = self._tm.get(k)
+        for s in [s for s in self._tm if s <= k]:
+            del self._tm[s]
+        if tm is not None:
+            return tm
+        if self.controller.uses_T_m:
+            self.counts["T_m_stale_ticks"] += 1
+        if self._tm_last is not None and self._tm_last[0] <= k:
+            return self._tm_last[1]  # last good estimate (flagged by the counter above)
+        return None                   # the law uses its nominal T_m (and counts it)
+
+    def _compute(self, k: int):
+        js = self._ticks.pop(k)
+        self._feed_base(k)
+        tm = self._pick_T_m(k)
+        self._wait_k = None
+        halt = HALT_NONE
+        if js is None:
+            halt = HALT_BAD_JOINT_STATE
+        elif self._newest_js_ns - k > self._js_timeout_ns:
+            halt = HALT_JOINT_STATE_STALE
+        elif self.controller.needs_base:
+            if self._base_fed_ns < 0:
+                halt = HALT_NO_BASE
+            elif k - self._base_fed_ns > self._base_timeout_ns:
+                halt = HALT_BASE_STALE
+            elif not self.lockstep and self._wall() - self._base_wall > self.p["base_timeout_s"]:
+                halt = HALT_BASE_STALE
+        self.counts["ticks"] += 1
+        self._last_tick_ns = k
+        self._last_tick_index = k // self.t_c_ns
+        if halt != HALT_NONE:
+            self._halt_publish(k, halt)
+            return
+        q, qd = js
+        try:
+            out = self.controller.step(k * 1e-9, q, qd, tm)
+        except Exception as e:  # a bug in a law must stop the arm, not the node
+            self.get_logger().error(f"control law failed at t={k * 1e-9:.3f} s: {e!r}; commanding zero")
+            self._halt_publish(k, HALT_BAD_JOINT_STATE)
+            return
+        if self.halt != HALT_NONE:
+            self.get_logger().info(f"resuming control at t={k * 1e-9:.3f} s (was halted: {HALT_NAMES[self.halt]})")
+            self.halt = HALT_NONE
+            self._publish_diagnostics()
+        self._last_status, self._last_info = out.status, out.info
+        if out.status.startswith("fallback") or out.status in ("rejected_input", "law_non_finite"):
+            self.counts["fallbacks"] += 1
+        self._solve_ms.append(out.info.get("solve_time_ms", 0.0))
+        self._solve_hist.add(out.info.get("solve_time_ms", 0.0))
+        self._publish_tick(k, out.u, out.p_ref_world, out.R_ref_world)
+
+    def _halt_publish(self, k: int, reason: int):
+        self.controller.reset()
+        self.counts["halted_ticks"] += 1
+        changed = reason != self.halt
+        self.halt = reason
+        self._last_status = "halted"
+        self._publish_tick(k, np.zeros(len(self.joint_names)), None, None)
+        if changed:
+            self.get_logger().warning(f"halted at t={k * 1e-9:.3f} s: {HALT_NAMES[reason]}; commanding zero "
+                                      "joint velocity")
+            self._publish_diagnostics()
+
+    # ------------------------------------------------------------------------------------------
+    # Output
+    # ------------------------------------------------------------------------------------------
+    def _publish_tick(self, k: int, u, p_ref, R_ref):
+        stamp = ns_to_stamp(k)
+        cmd = self._JointState()
+        cmd.header.stamp = stamp
+        cmd.name = list(self.joint_names)
+        cmd.velocity = [float(x) for x in u]
+        ref = None
+        if p_ref is not None and np.all(np.isfinite(p_ref)):
+            ref = self._PoseStamped()
+            ref.header.stamp = stamp
+            ref.header.frame_id = "world"
+            ref.pose.position.x, ref.pose.position.y, ref.pose.position.z = (float(x) for x in p_ref)
+            qx, qy, qz, qw = matrix_to_quat(R_ref)
+            o = ref.pose.orientation
+            o.x, o.y, o.z, o.w = float(qx), float(qy), float(qz), float(qw)
+        fwd = None
+        if self.pub_fwd is not None:
+            fwd = self._F64(data=[float(x) for x in u])
+        self._last_msgs = (cmd, ref, fwd)
+        self._publish(cmd, ref, fwd)
+
+    def _publish(self, cmd, ref, fwd):
+        self.pub_cmd.publish(cmd)   # the command first: the sim waits for it
+        if fwd is not None:
+            self.pub_fwd.publish(fwd)
+        if ref is not None:
+            self.pub_ref.publish(ref)
+
+    def _publish_diagnostics(self):
+        info = self._last_info
+        solve = self._solve_ms[-1000:]
+        self._solve_ms = solve
+        ctl = self.controller
+        values = {
+            "controller": ctl.kind,
+            "mode": self.p["mode"],
+            "status": self._last_status,
+            "halt_code": self.halt,
+            "halt_reason": HALT_NAMES[self.halt],
+            "last_tick_s": self._last_tick_ns * 1e-9 if self._last_tick_ns >= 0 else -1.0,
+            "solve_time_ms_last": float(solve[-1]) if solve else 0.0,
+            "solve_time_ms_mean": float(np.mean(solve)) if solve else 0.0,
+            "solve_time_ms_max": float(np.max(solve)) if solve else 0.0,
+            # Percentiles over every solve of the run (the experiment's mpc_solve_ms_p50/p99).
+            "solve_time_p50_ms": self._solve_hist.percentile(50),
+            "solve_time_p99_ms": self._solve_hist.percentile(99),
+            "iterations": info.get("iterations", 0),
+            "active_constraints": info.get("active_constraints", 0),
+            "prediction_nrmse": info.get("prediction_nrmse", float("nan")),
+            "prediction_nrmse_dof": info.get("prediction_nrmse_dof", []),
+            "prediction_n": info.get("prediction_n", 0),
+            "predictor": info.get("predictor", ""),
+            "predictor_fallbacks": info.get("predictor_fallbacks", 0),
+            "mpc_failures": info.get("mpc_failures", 0),
+            "T_m_source": info.get("T_m_source", "n/a"),
+            "T_m_fallbacks": ctl.T_m_fallbacks,
+            "command_clamps": ctl.clamps,
+            "observer_absent": self._observer_absent,
+            "base_age_s": (self._last_tick_ns - self._base_fed_ns) * 1e-9 if self._base_fed_ns >= 0 else -1.0,
+        }
+        values.update(self.counts)
+        if self.halt != HALT_NONE:
+            level, message = ERROR, f"halted: {HALT_NAMES[self.halt]}"
+        elif self.counts["fallbacks"] or ctl.T_m_fallbacks or self.counts["T_m_stale_ticks"]:
+            level, message = WARN, f"running ({self._last_status}); fallbacks or stale inputs counted"
+        else:
+            level, message = OK, f"running ({self._last_status})"
+        self.pub_diag.publish(diagnostic_array(max(self._last_tick_ns, 0), self.get_name(), "arm_mpc_controller",
+                                               level, message, values))
+
+    _warn_last = 0.0
+
+    def _warn_throttled(self, text: str):
+        now = self._wall()
+        if now - self._warn_last > 5.0:
+            self._warn_last = now
+            self.get_logger().warning(text + " (counted in /diagnostics; further ones for 5 s not logged)")
+
+
+def _main(node_name: str, args=None) -> int:
+    return run_node(lambda: ControllerNode(node_name), node_name, spec_for(node_name), args)
+
+
+def main_mpc(args=None):
+    raise SystemExit(_main("mpc_node", args))
+
+
+def main_ik(args=None):
+    raise SystemExit(_main("ik_node", args))
+
+
+def main_dls(args=None):
+    raise SystemExit(_main("dls_node", args))
+
+
+if __name__ == "__main__":
+    main_mpc()

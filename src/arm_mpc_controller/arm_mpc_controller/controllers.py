@@ -1,0 +1,222 @@
+"""One facade over every control law the experiments compare (pure: no rclpy).
+
+Kinds:
+* ``ik``           Jacobian-transpose IK (the paper's baseline), on the current base state.
+* ``dls``          damped least squares with the reference velocity fed forward (a MoveIt-Servo-like baseline).
+* ``mpc``          the paper's MPC: AR base-motion prediction over the horizon, T_m from the uncertainty observer.
+* ``mpc_fixed_tm`` the same MPC with the nominal T_m (the observer's contribution is what it loses).
+* ``oracle``       the MPC fed the TRUE future base motion from the bag (OraclePredictor): not realisable, an
+                   upper bound on what prediction can give.
+
+Each :meth:`Controller.step` computes FK and the Jacobian once (gen3_sim.model.load_gen3_model), the world
+reference at t, the reference seen from base_link (now for IK/DLS; over the horizon from the predicted base for
+the MPCs), calls the law, and finally clamps the command into ±u_max and u_prev ± du_max whatever the law did.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .mpc import MPC, MPCParams, fallback_command
+from .predictor import OraclePredictor, PredictorParams, make_predictor
+from .reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
+                        reference_in_base, so3_log)
+
+KINDS = ("ik", "dls", "mpc", "mpc_fixed_tm", "oracle")
+MPC_KINDS = ("mpc", "mpc_fixed_tm", "oracle")
+NOMINAL_T_M = 0.05
+
+
+@dataclass
+class ControllerConfig:
+    kind: str = "mpc"
+    mpc: MPCParams = field(default_factory=MPCParams)   # also gives t_c, N_p, u_max, du_max to every kind
+    predictor: PredictorParams = field(default_factory=PredictorParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    base_offset: BaseOffset = field(default_factory=BaseOffset)
+    T_m_nominal: tuple = (NOMINAL_T_M,) * 7
+    T_m_min: float = 0.005   # observer estimates outside [T_m_min, T_m_max] are clipped (a bad estimate must
+    T_m_max: float = 1.0     # not make the MPC's model absurd)
+    ik: dict = field(default_factory=dict)    # keyword arguments of JacobianTransposeIK
+    dls: dict = field(default_factory=dict)   # keyword arguments of DampedLeastSquaresIK
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"controller kind is {self.kind!r}; expected one of {', '.join(KINDS)}")
+        tm = np.asarray(self.T_m_nominal, dtype=float)
+        if tm.shape != (7,) or not np.all(np.isfinite(tm) & (tm > 0)):
+            raise ValueError("T_m_nominal must be 7 numbers > 0 (s)")
+        if not 0 < self.T_m_min < self.T_m_max:
+            raise ValueError(f"need 0 < T_m_min < T_m_max, got {self.T_m_min}, {self.T_m_max}")
+
+
+@dataclass
+class ControlOutput:
+    u: np.ndarray               # (7,) joint velocity command, inside ±u_max and u_prev ± du_max
+    status: str                 # law status ('ok', 'solved', 'fallback_shifted', ..., 'rejected_input')
+    p_ref_world: np.ndarray     # (3,) the reference at t, in world
+    R_ref_world: np.ndarray     # (3, 3)
+    info: dict
+
+
+class Controller:
+    """The control law of one kind with its predictor, reference and bounds (see the module docstring)."""
+
+    def __init__(self, config: ControllerConfig, model=None, oracle_track=None, oracle_time_offset: float = 0.0):
+        from gen3_sim.model import load_gen3_model
+
+        self.config = cfg = config
+        self.kind = cfg.kind
+        self.model = model if model is not None else load_gen3_model()
+        self.n = self.model.n
+        self.t_c = float(cfg.mpc.t_c)
+        self.N_p = int(cfg.mpc.N_p)
+        self.u_max = np.asarray(cfg.mpc.u_max, dtype=float)
+        self.du_max = np.asarray(cfg.mpc.du_max, dtype=float)
+        self.T_m_nominal = np.asarray(cfg.T_m_nominal, dtype=float)
+        self.reference = WorldReference(cfg.reference)
+        if cfg.kind == "oracle":
+            if oracle_track is None:
+                raise ValueError("controller 'oracle' needs the recorded base motion (oracle_bag_path)")
+            self.predictor = OraclePredictor(oracle_track, oracle_time_offset)
+        elif cfg.kind in MPC_KINDS:
+            self.predictor = make_predictor(cfg.predictor)
+        else:  # IK / DLS: only the current base state (constant velocity over the gap since the last sample)
+            self.predictor = make_predictor(PredictorParams(kind="cv"))
+        self.law = None
+        self.mpc = None
+        if cfg.kind in MPC_KINDS:
+            self.mpc = MPC(self.n, cfg.mpc)
+        else:
+            from .baselines import DampedLeastSquaresIK, JacobianTransposeIK
+
+            kw = {"u_max": tuple(self.u_max), "du_max": tuple(self.du_max)}  # the same bounds for every law
+            if cfg.kind == "ik":
+                self.law = JacobianTransposeIK(**{**kw, **cfg.ik})
+            else:
+                self.law = DampedLeastSquaresIK(**{**kw, **cfg.dls})
+        self._horizon = self.t_c * np.arange(1, self.N_p + 1)
+        self.u_prev = np.zeros(self.n)
+        self.steps = 0
+        self.rejected_inputs = 0      # steps refused for non-finite q / qd
+        self.T_m_fallbacks = 0        # steps that used nominal T_m although the law wants the observer's
+        self.clamps = 0               # steps where the facade's final bound clamp changed the law's command
+
+    @property
+    def uses_T_m(self) -> bool:
+        """True if this law consumes the observer's T_m (the node then waits for it in lockstep)."""
+        return self.kind in ("mpc", "oracle")
+
+    @property
+    def needs_base(self) -> bool:
+        """The oracle reads the base motion from the bag; every other kind needs base samples from topics."""
+        return self.kind != "oracle"
+
+    def add_base_sample(self, t, p, quat_xyzw, v_body=None, w_body=None, a_body=None) -> bool:
+        """One base sample (usv pose in world, body twist); False if refused (non-finite or out of order)."""
+        if self.kind == "oracle":
+            return True  # the oracle never looks at topics
+        return self.predictor.add_sample(t, p, quat_xyzw, v_body, w_body, a_body)
+
+    def has_base(self) -> bool:
+        return self.kind == "oracle" or self.predictor.n_samples > 0
+
+    def reset(self):
+        """Forget the previous command (after a halt the arm is at rest)."""
+        self.u_prev = np.zeros(self.n)
+        if self.mpc is not None:
+            self.mpc.reset()
+
+    # -- the step --------------------------------------------------------------------------------
+    def _ref_in_base(self, times, base):
+        ref = self.reference.at(times, usv_p=base.p, usv_v=base.v_world)
+        p_b, R_b, v_b, w_b = base_frames(base.p, base.R, base.v_world, base.w_body, self.config.base_offset)
+        return ref, reference_in_base(ref, p_b, R_b, v_b, w_b)
+
+    def _decelerate(self, status: str, info: dict, p_ref, R_ref) -> ControlOutput:
+        u = fallback_command(self.u_prev, np.zeros(self.n), self.u_max, self.du_max)
+        self.u_prev = u
+        info.setdefault("solve_time_ms", 0.0)
+        return ControlOutput(u, status, p_ref, R_ref, info)
+
+    def step(self, t: float, q, qd, T_m=None) -> ControlOutput:
+        """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m."""
+        self.steps += 1
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.asarray(qd, dtype=float).reshape(-1)
+        info = self._base_info()
+        if q.shape != (self.n,) or qd.shape != (self.n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            self.rejected_inputs += 1
+            return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
+        if not self.has_base():
+            raise RuntimeError("Controller.step: no base sample yet (add_base_sample first)")
+        p0, R0, J = self.model.fk_jacobian(q)
+        now = self.predictor.current(t)
+        ref_now, (p_rb, R_rb, v_rb, w_rb) = self._ref_in_base(np.array([t]), now)
+        p_ref_w, R_ref_w = ref_now.p[0], ref_now.R[0]
+        if self.mpc is not None:
+            times = t + self._horizon
+            pred = self.predictor.predict(t, times)
+            _, (pk, Rk, vk, wk) = self._ref_in_base(times, pred)
+            X_d = build_X_d(pk, Rk, vk, wk, R0)
+            tm, src = self._choose_T_m(T_m)
+            info["T_m_source"] = src
+            x0 = np.concatenate([p0, np.zeros(3)])
+            res = self.mpc.solve(J, x0, qd, tm, X_d, self.u_prev)
+            u, status = res.u, res.status
+            info.update(solve_time_ms=1e3 * res.solve_time_s, total_time_ms=1e3 * res.total_time_s,
+                        iterations=res.iterations, active_constraints=res.active_constraints,
+                        mpc_failures=self.mpc.failures, mpc_rejected_inputs=self.mpc.rejected_inputs,
+                        fallback_reason=res.reason)
+        else:
+            e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
+            xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
+            u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev), dtype=float)
+            status = "ok"
+            info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
+        if u.shape != (self.n,) or not np.all(np.isfinite(u)):
+            self.rejected_inputs += 1
+            return self._decelerate("law_non_finite", info, p_ref_w, R_ref_w)
+        u_safe = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), u, self.u_max, self.du_max)
+        if np.max(np.abs(u_safe - u)) > 1e-9:
+            self.clamps += 1
+        info["clamps"] = self.clamps
+        self.u_prev = u_safe
+        return ControlOutput(u_safe, status, p_ref_w, R_ref_w, info)
+
+    def _choose_T_m(self, T_m):
+        if self.uses_T_m and T_m is not None:
+            tm = np.asarray(T_m, dtype=float).reshape(-1)
+            if tm.shape == (self.n,) and np.all(np.isfinite(tm)):
+                return np.clip(tm, self.config.T_m_min, self.config.T_m_max), "observer"
+        if self.uses_T_m:
+            self.T_m_fallbacks += 1
+            return self.T_m_nominal, "nominal_fallback"
+        return self.T_m_nominal, "nominal"
+
+    def _base_info(self) -> dict:
+        st = self.predictor.error_stats()
+        return {
+            "prediction_nrmse": st["nrmse_overall"],
+            "prediction_nrmse_dof": [float(x) for x in st["nrmse"]],
+            "prediction_rmse_position_m": st["rmse_position"],
+            "prediction_rmse_attitude_rad": st["rmse_attitude"],
+            "prediction_n": st["n"],
+            "predictor": self.predictor.name,
+            "predictor_fallbacks": getattr(self.predictor, "fallbacks", 0),
+            "rejected_inputs": self.rejected_inputs,
+            "T_m_fallbacks": self.T_m_fallbacks,
+        }
+
+
+def world_ee_pose(p_b_ee, R_b_ee, usv_p, usv_R, offset: BaseOffset):
+    """End-effector pose in world from its pose in base_link and the usv's pose (for evaluation)."""
+    R_wb = usv_R @ offset.R
+    p_wb = usv_p + usv_R @ offset.xyz
+    return p_wb + R_wb @ p_b_ee, R_wb @ R_b_ee
+
+
+def finite(x) -> bool:
+    return all(math.isfinite(v) for v in np.asarray(x, dtype=float).reshape(-1))

@@ -1,0 +1,1 @@
+"""Evaluation of recorded runs: metrics (summary.json), the paper's table (summary.md) and figures."""

@@ -1,0 +1,238 @@
+"""Metrics of one experiment run, computed from its recording only (pure: numpy + mcap + rclpy.serialization).
+
+The recording is the truth: the simulator's end-effector pose in `world`, the reference the controller was
+tracking at the same tick, the observer's T_m next to the simulator's true T_m, and the nodes' diagnostics.
+Nothing here asks a node for a number.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+EE_TOPIC = "/arm/end_effector_pose"
+REF_TOPIC = "/arm/reference_pose"
+TM_TOPIC = "/uncertainty_observer/time_constants"
+TRUE_TM_TOPIC = "/gen3_sim/true_time_constants"
+CMD_TOPIC = "/arm/joint_velocity_command"
+DIAG_TOPIC = "/diagnostics"
+BASE_POSE_TOPIC = "/usv/pose"
+
+
+def _quat_to_R(q: np.ndarray) -> np.ndarray:
+    """(N, 4) xyzw quaternions -> (N, 3, 3) rotation matrices."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=1,
+    )
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Angle (rad) of each rotation in (N, 3, 3), robust near 0 and pi."""
+    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    # arccos loses precision near 0; use the skew part there (|sin| from the antisymmetric part).
+    s = 0.5 * np.linalg.norm(
+        np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1), axis=1
+    )
+    return np.arctan2(s, c)
+
+
+def roll_pitch(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch (rad, ZYX convention) of (N, 3, 3) rotations: the attitude in C_h that the paper plots."""
+    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    return roll, pitch
+
+
+@dataclass
+class PoseSeries:
+    t: np.ndarray  # s (sim time)
+    p: np.ndarray  # (N, 3)
+    quat: np.ndarray  # (N, 4) xyzw
+
+    @property
+    def R(self) -> np.ndarray:
+        return _quat_to_R(self.quat)
+
+
+@dataclass
+class RunRecording:
+    """The topics of one run that the metrics and plots need, as arrays keyed by sim-time stamp."""
+
+    ee: PoseSeries
+    ref: PoseSeries
+    base: PoseSeries | None
+    tm_est: tuple[np.ndarray, np.ndarray, list[str]] | None  # t, (N, 7) T_m, names
+    tm_true: tuple[np.ndarray, np.ndarray, list[str]] | None
+    cmd: tuple[np.ndarray, np.ndarray] | None  # t, (N, 7) velocities
+    diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = field(default_factory=dict)
+
+
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def read_recording(path: str | Path) -> RunRecording:
+    """Read one run's mcap (written by the experiment's recorder) into arrays."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    types = {
+        EE_TOPIC: PoseStamped,
+        REF_TOPIC: PoseStamped,
+        BASE_POSE_TOPIC: PoseStamped,
+        TM_TOPIC: JointState,
+        TRUE_TM_TOPIC: JointState,
+        CMD_TOPIC: JointState,
+        DIAG_TOPIC: DiagnosticArray,
+    }
+    poses: dict[str, dict[int, tuple]] = {EE_TOPIC: {}, REF_TOPIC: {}, BASE_POSE_TOPIC: {}}
+    joints: dict[str, dict[int, tuple]] = {TM_TOPIC: {}, TRUE_TM_TOPIC: {}, CMD_TOPIC: {}}
+    diags: dict[str, list] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for _schema, channel, message in reader.iter_messages(topics=list(types)):
+            msg = deserialize_message(message.data, types[channel.topic])
+            if channel.topic in poses:
+                o, q = msg.pose.position, msg.pose.orientation
+                poses[channel.topic][_ns(msg.header.stamp)] = (o.x, o.y, o.z, q.x, q.y, q.z, q.w)
+            elif channel.topic in joints:
+                values = msg.position if channel.topic != CMD_TOPIC else msg.velocity
+                joints[channel.topic][_ns(msg.header.stamp)] = (list(msg.name), list(values))
+            else:
+                t = _ns(msg.header.stamp) / 1e9
+                for st in msg.status:
+                    diags.setdefault(st.name, []).append((t, {kv.key: kv.value for kv in st.values}))
+
+    def pose_series(topic):
+        d = poses[topic]
+        if not d:
+            return None
+        keys = sorted(d)
+        a = np.array([d[k] for k in keys], dtype=float)
+        return PoseSeries(np.array(keys) / 1e9, a[:, :3], a[:, 3:])
+
+    def joint_series(topic, names=None):
+        d = joints[topic]
+        if not d:
+            return None
+        keys = sorted(d)
+        names = names or d[keys[0]][0]
+        rows = []
+        for k in keys:
+            n, v = d[k]
+            idx = {name: i for i, name in enumerate(n)}
+            rows.append([v[idx[j]] if j in idx and idx[j] < len(v) else math.nan for j in names])
+        return np.array(keys) / 1e9, np.array(rows, dtype=float), list(names)
+
+    ee, ref = pose_series(EE_TOPIC), pose_series(REF_TOPIC)
+    if ee is None or ref is None:
+        missing = EE_TOPIC if ee is None else REF_TOPIC
+        raise ValueError(f"{path}: the recording has no {missing} messages; the run produced nothing to evaluate")
+    true_tm = joint_series(TRUE_TM_TOPIC)
+    cmd = joint_series(CMD_TOPIC)
+    return RunRecording(
+        ee=ee,
+        ref=ref,
+        base=pose_series(BASE_POSE_TOPIC),
+        tm_est=joint_series(TM_TOPIC, true_tm[2] if true_tm else None),
+        tm_true=true_tm,
+        cmd=(cmd[0], cmd[1]) if cmd else None,
+        diagnostics=diags,
+    )
+
+
+def tracking_errors(rec: RunRecording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per tick: sim time, position error |p - p_ref| (m) and attitude error angle(R_ref^T R) (rad).
+
+    Ticks are matched by exact stamp: the reference a controller published for tick k against the arm's
+    true pose at the same tick.
+    """
+    common, i_ee, i_ref = np.intersect1d(np.round(rec.ee.t * 1e9).astype(np.int64),
+                                         np.round(rec.ref.t * 1e9).astype(np.int64), return_indices=True)
+    p_err = np.linalg.norm(rec.ee.p[i_ee] - rec.ref.p[i_ref], axis=1)
+    R_rel = np.einsum("nji,njk->nik", rec.ref.R[i_ref], rec.ee.R[i_ee])
+    return common / 1e9, p_err, rotation_angle(R_rel)
+
+
+def time_constant_error_pct(rec: RunRecording, warmup_s: float) -> float | None:
+    """Median over joints of the median |T_hat - T_true| / T_true (%), after warm-up, matched by stamp."""
+    if rec.tm_est is None or rec.tm_true is None:
+        return None
+    te, est, _ = rec.tm_est
+    tt, true, _ = rec.tm_true
+    common, ie, it = np.intersect1d(np.round(te * 1e9).astype(np.int64), np.round(tt * 1e9).astype(np.int64),
+                                    return_indices=True)
+    keep = common / 1e9 >= warmup_s
+    if not keep.any():
+        return None
+    rel = np.abs(est[ie][keep] - true[it][keep]) / true[it][keep]
+    return float(np.median(np.nanmedian(rel, axis=0)) * 100.0)
+
+
+def _diag_values(rec: RunRecording, node: str, key: str) -> np.ndarray:
+    vals = []
+    for _t, kv in rec.diagnostics.get(node, []):
+        if key in kv:
+            try:
+                vals.append(float(kv[key]))
+            except ValueError:
+                pass
+    return np.array(vals, dtype=float)
+
+
+def last_diag(rec: RunRecording, node_prefix: str, key: str) -> float | None:
+    for node, entries in rec.diagnostics.items():
+        if node.startswith(node_prefix):
+            v = _diag_values(rec, node, key)
+            if v.size:
+                return float(v[-1])
+    return None
+
+
+def summarise(rec: RunRecording, warmup_s: float) -> dict:
+    """The error figures of summary.json for one run (errors after `warmup_s` of sim time)."""
+    t, p_err, a_err = tracking_errors(rec)
+    keep = t >= warmup_s
+    if not keep.any():
+        raise ValueError(f"the run has no ticks after the {warmup_s} s warm-up: run longer than that")
+    p_cm, a_deg = p_err[keep] * 100.0, np.degrees(a_err[keep])
+    return {
+        "ticks_evaluated": int(keep.sum()),
+        "mean_position_error_cm": float(p_cm.mean()),
+        "rms_position_error_cm": float(np.sqrt((p_cm**2).mean())),
+        "max_position_error_cm": float(p_cm.max()),
+        "mean_attitude_error_deg": float(a_deg.mean()),
+        "rms_attitude_error_deg": float(np.sqrt((a_deg**2).mean())),
+        "max_attitude_error_deg": float(a_deg.max()),
+        "time_constant_error_pct": time_constant_error_pct(rec, warmup_s),
+    }
+
+
+def solve_times_ms(rec: RunRecording, node_prefix: str = "mpc_node") -> tuple[float | None, float | None]:
+    """MPC solve time p50 and p99 (ms) over the run, from the controller's diagnostics.
+
+    The node keeps the distribution of every solve and reports its running percentiles; where a recording
+    carries per-tick `solve_time_ms` values instead, the percentiles are taken over those.
+    """
+    p50 = last_diag(rec, node_prefix, "solve_time_p50_ms")
+    p99 = last_diag(rec, node_prefix, "solve_time_p99_ms")
+    if p50 is not None and p99 is not None:
+        return p50, p99
+    for node in rec.diagnostics:
+        if node.startswith(node_prefix):
+            v = _diag_values(rec, node, "solve_time_ms")
+            if v.size:
+                return float(np.percentile(v, 50)), float(np.percentile(v, 99))
+    return None, None

@@ -1,0 +1,96 @@
+"""summary.md: the paper's table (mean position and attitude error per controller and sea state), ours beside theirs."""
+from __future__ import annotations
+
+import statistics
+
+# Section III of the paper. The open-sea IK figures are not printed there: they follow from "MPC 2.1 cm, 42 %
+# lower" and "MPC 0.52 deg, 50 % lower" (2.1 / 0.58 and 0.52 / 0.5) and are marked as derived.
+PAPER = {
+    ("inner_bay", "ik"): (1.6, 0.19, ""),
+    ("inner_bay", "mpc"): (1.8, 0.11, ""),
+    ("open_sea", "ik"): (2.1 / 0.58, 0.52 / 0.5, " (derived)"),
+    ("open_sea", "mpc"): (2.1, 0.52, ""),
+}
+CONTROLLER_ORDER = ["ik", "dls", "mpc_fixed_tm", "mpc", "oracle"]
+LABELS = {
+    "ik": "IK (Jacobian transpose, the paper's baseline)",
+    "dls": "DLS + velocity feed-forward (MoveIt-Servo-like)",
+    "mpc": "MPC (observer T_m + AR predictor)",
+    "mpc_fixed_tm": "MPC, nominal T_m (observer off)",
+    "oracle": "MPC told the true future (not realisable)",
+}
+
+
+def _fmt(x, nd=2):
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def _spread(values):
+    """mean ± half-range of a list of values (one per seed), or the value alone."""
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return None, None
+    if len(vals) == 1:
+        return vals[0], None
+    return statistics.fmean(vals), (max(vals) - min(vals)) / 2
+
+
+def summary_markdown(runs: list[dict], command: str = "") -> str:
+    scenarios = [s for s in ("inner_bay", "open_sea") if any(r["scenario"] == s for r in runs)]
+    scenarios += sorted({r["scenario"] for r in runs} - set(scenarios))
+    lines = ["# Experiment summary", ""]
+    if command:
+        lines += [f"Command: `{command}`", ""]
+    lines += [
+        "Mean errors in `world` over each run after its warm-up, measured from the recordings; the paper's",
+        "figures (Section III) beside them. Several seeds of a scenario are shown as mean ± half-range.",
+        "",
+        "| sea state | controller | position error (cm) | attitude error (deg) | paper: position (cm) | paper: attitude (deg) "
+        "| max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) | T_m error (%) | RTF |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in scenarios:
+        ctrls = sorted({r["controller"] for r in runs if r["scenario"] == s},
+                       key=lambda c: CONTROLLER_ORDER.index(c) if c in CONTROLLER_ORDER else 99)
+        for c in ctrls:
+            rs = [r for r in runs if r["scenario"] == s and r["controller"] == c]
+
+            def cell(key, nd=2):
+                m, h = _spread([r.get(key) for r in rs])
+                return _fmt(m, nd) if h is None else f"{_fmt(m, nd)} ± {_fmt(h, nd)}"
+
+            paper = PAPER.get((s, c))
+            pp = f"{paper[0]:.1f}{paper[2]}" if paper else "–"
+            pa = f"{paper[1]:.2f}{paper[2]}" if paper else "–"
+            solve = "–"
+            if rs[0].get("mpc_solve_ms_p50") is not None:
+                solve = f"{cell('mpc_solve_ms_p50', 3)} / {cell('mpc_solve_ms_p99', 3)}"
+            lines.append(
+                f"| {s} | {LABELS.get(c, c)} | {cell('mean_position_error_cm', 3)} | {cell('mean_attitude_error_deg', 3)} "
+                f"| {pp} | {pa} | {cell('max_position_error_cm')} | {cell('max_attitude_error_deg')} | {solve} "
+                f"| {cell('time_constant_error_pct', 1)} | {cell('realtime_factor', 2)} |"
+            )
+    lines += ["", *improvement_lines(runs)]
+    return "\n".join(lines) + "\n"
+
+
+def improvement_lines(runs: list[dict]) -> list[str]:
+    """The paper's claim, restated on our runs: how much lower the MPC's mean errors are than IK's (and DLS's)."""
+    out = []
+    for s in ("inner_bay", "open_sea"):
+        by = {}
+        for r in runs:
+            if r["scenario"] == s:
+                by.setdefault(r["controller"], []).append(r)
+        if "mpc" not in by:
+            continue
+        for base in ("ik", "dls"):
+            if base not in by:
+                continue
+            parts = []
+            for key, name in (("mean_position_error_cm", "position"), ("mean_attitude_error_deg", "attitude")):
+                m = statistics.fmean(r[key] for r in by["mpc"])
+                b = statistics.fmean(r[key] for r in by[base])
+                parts.append(f"{name} {100.0 * (1.0 - m / b):+.0f} %" if b > 0 else f"{name} n/a")
+            out.append(f"- {s}: MPC vs {base.upper()}: error lower by " + ", ".join(parts))
+    return out

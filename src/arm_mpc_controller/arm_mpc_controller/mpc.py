@@ -1,0 +1,531 @@
+"""The paper's MPC (eqs. 5-8) solved with OSQP: pure core, numpy + osqp only (no rclpy).
+
+Model (paper eqs. 1, 3, 5-7). Each joint is a first-order lag q̈ = (u - q̇)/T_m on the commanded joint velocity
+u = q̇_d. Over one control period t_c, with a = exp(-t_c/T_m) (element-wise):
+
+    q̇(k+1) = a⊙q̇(k) + (1-a)⊙u(k)
+    Δq over the period = b⊙q̇(k) + c⊙u(k),   b = T_m(1-a),  c = t_c - T_m(1-a)
+
+(the exact integral of eq. 3). With J frozen over the horizon (the paper's assumption), the end-effector state
+X = [x, ẋ] follows x(k+1) = x(k) + J(b⊙q̇(k) + c⊙u(k)), ẋ(k) = J q̇(k). This is eqs. (7a)-(7c) written with the
+measured q̇_0 instead of J⁻¹ẋ_0: the Gen3 is redundant (J is 6x7), so J⁻¹ does not exist, and the joint-space
+form is exact where the paper's is not. The attitude part of x is the rotation vector relative to the current
+orientation (x_rot(0) = 0), so the reference supplies log(R_ref(k) R_0ᵀ): no Euler-angle wrap, no gimbal lock.
+
+Because the joint dynamics are diagonal, the condensed ("dense") prediction matrices are built per joint with
+vectorised numpy (closed-form step responses of eq. 6 indexed into Toeplitz matrices, two small BLAS products
+for the Hessian): no Python loop over the horizon. Decision variables are the increments Δu(0..N_c-1) (u held
+after N_c), cost (8a) with Q on the pose and velocity errors and R on Δu, bounds (8c) on u and on Δu (which
+includes u(0) - u_prev).
+
+OSQP is set up once, with a structurally dense upper-triangular Hessian, so every period only
+``update(Px=, q=, l=, u=)`` runs (A never changes), warm-started from the previous solution.
+
+Departures from the paper, and why:
+* ``R_u``: a small weight on u itself (default 1e-3). The paper's cost has none; on a redundant arm a null-space
+  joint velocity changes neither x nor ẋ, and with only Δu penalised it would persist forever (self-motion
+  drift). On the kinematic plant's circle, 1e-3 cuts the null-space joint speed about tenfold (0.11 -> 0.01
+  rad/s) and leaves the tracking error unchanged (0.19 mm either way).
+* Commands must stay within both bounds whatever happens: u_prev is first clipped into ±u_max (otherwise the
+  problem could be infeasible), and the chosen command is clipped into [u_prev ± du_max] ∩ [±u_max] as a last
+  guard against the solver's ε-feasibility; a clip larger than ``guard_tolerance`` is counted.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+# Kinova Gen3 7-DoF figures (URDF velocity limits; user-guide accelerations x t_c = 0.01 s) as defaults only:
+# the controller node passes its own parameters, normally taken from gen3_sim.model.
+_GEN3_U_MAX = (1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218)
+_GEN3_DU_MAX = (0.052, 0.052, 0.052, 0.052, 0.1, 0.1, 0.1)
+
+
+@dataclass
+class MPCParams:
+    """Tunables of the MPC (names as in the paper where it has them). Units: SI, rad."""
+
+    N_p: int = 20  # prediction horizon [periods]
+    N_c: int = 10  # control horizon [periods]; u is held after N_c
+    t_c: float = 0.01  # control period [s]
+    Q_pos: tuple = (2000.0, 2000.0, 2000.0)  # weight on position error [1/m^2]
+    Q_rot: tuple = (500.0, 500.0, 500.0)  # weight on rotation-vector error [1/rad^2]
+    # Weight on ẋ error [v (s/m)^2, w (s/rad)^2]. It damps the approach: with (1, 0.3) a 6 cm step overshoots
+    # by 7 % (the 0.2 s horizon sees the target too late at the acceleration limit); (20, 5) gives none and
+    # leaves circle tracking at 0.15 mm (test_mpc.py, kinematic plant).
+    Q_vel: tuple = (20.0, 20.0, 20.0, 5.0, 5.0, 5.0)
+    R: tuple = (0.05,) * 7  # weight on Δu [(s/rad)^2]
+    R_u: tuple = (1e-3,) * 7  # weight on u (null-space damping, see module doc)
+    u_max: tuple = _GEN3_U_MAX  # joint velocity limits [rad/s]
+    du_max: tuple = _GEN3_DU_MAX  # per-period change limits = acceleration limits x t_c [rad/s]
+    # OSQP time limit per solve [s]; 0 = none. A hit depends on CPU load (→ fallback), so lockstep runs that
+    # must repeat exactly should set 0 and rely on max_iter, which bounds the solve deterministically.
+    max_solve_time_s: float = 0.005
+    # OSQP tolerances (its defaults). 1e-4 costs ~15 iterations a period instead of ~5-10 and leaves the
+    # kinematic plant's circle error where it is (0.19 mm): not worth it at 100 Hz.
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-3
+    max_iter: int = 200
+    polish: bool = False
+    warm_start: bool = True
+    # Ruiz equilibration passes. OSQP re-runs them on every P update: its default 10 cost about as much as the
+    # refactorisation itself. With these weights the QP is already well scaled: on the bench sequence 0 passes
+    # give the same median iterations (5) and a command 40x closer to the exact optimum than 1 pass
+    # (5e-6 vs 2e-4 rad/s median). Raise it if you change the weights by orders of magnitude.
+    scaling: int = 0
+    check_termination: int = 5  # test convergence every 5 iterations (OSQP's 25 forces >= 25 iterations)
+    guard_tolerance: float = 1e-6  # [rad/s] last-guard clips larger than this are counted
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (list, np.ndarray)):
+                setattr(self, f.name, tuple(float(x) for x in v))
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "MPCParams":
+        """Build from a {name: value} mapping (e.g. ROS parameters); unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        bad = sorted(set(values) - known)
+        if bad:
+            raise ValueError(f"MPCParams: unknown parameter(s) {bad}; known: {sorted(known)}")
+        return cls(**values)
+
+
+@dataclass
+class MPCResult:
+    u: np.ndarray  # (n,) command for this period, inside both bounds
+    status: str  # 'solved', 'solved_inaccurate', 'fallback_shifted', 'fallback_zero'
+    iterations: int = 0
+    solve_time_s: float = 0.0  # OSQP run time (update + factorisation + iterations)
+    active_constraints: int = 0  # bounds active in the plan (|Δu| or |u| at its limit)
+    u_sequence: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (N_c, n) planned u
+    reason: str = ""  # why a fallback was taken (solver status or rejected input)
+    total_time_s: float = 0.0  # the whole solve() call, model build included
+    clipped: bool = False  # the last guard moved the command by more than guard_tolerance
+
+
+_ACCEPTED = {"solved": "solved", "solved inaccurate": "solved_inaccurate"}
+
+
+def _vec(v, n: int, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.size == 1:
+        a = np.full(n, float(a[0]))
+    if a.shape != (n,):
+        raise ValueError(f"MPCParams.{name}: expected {n} values, got {a.size}")
+    return a
+
+
+def _osqp_settings(p: MPCParams) -> dict:
+    return dict(
+        eps_abs=p.eps_abs,
+        eps_rel=p.eps_rel,
+        max_iter=int(p.max_iter),
+        polishing=bool(p.polish),
+        warm_starting=bool(p.warm_start),
+        time_limit=float(p.max_solve_time_s) if p.max_solve_time_s > 0 else 1e10,
+        verbose=False,
+        # A fixed rho-adaptation interval (not one derived from measured setup time) keeps solutions
+        # independent of CPU load.
+        adaptive_rho_interval=25,
+        scaling=int(p.scaling),
+        check_termination=int(p.check_termination),
+    )
+
+
+def check_params(p: MPCParams, n: int) -> dict:
+    """Validated numpy views of the parameters; ValueError with one clear line if something is wrong."""
+    if int(p.N_p) < 1 or int(p.N_c) < 1 or int(p.N_c) > int(p.N_p):
+        raise ValueError(f"MPCParams: need 1 <= N_c <= N_p, got N_c={p.N_c}, N_p={p.N_p}")
+    if not (math.isfinite(p.t_c) and p.t_c > 0):
+        raise ValueError(f"MPCParams.t_c: expected a period > 0 s, got {p.t_c}")
+    out = {
+        "Qx": np.concatenate([_vec(p.Q_pos, 3, "Q_pos"), _vec(p.Q_rot, 3, "Q_rot")]),
+        "Qv": _vec(p.Q_vel, 6, "Q_vel"),
+        "R": _vec(p.R, n, "R"),
+        "R_u": _vec(p.R_u, n, "R_u"),
+        "u_max": _vec(p.u_max, n, "u_max"),
+        "du_max": _vec(p.du_max, n, "du_max"),
+    }
+    if not (p.eps_abs > 0 and p.eps_rel >= 0 and int(p.max_iter) >= 1 and int(p.check_termination) >= 1
+            and int(p.scaling) >= 0 and p.max_solve_time_s >= 0 and p.guard_tolerance >= 0):
+        raise ValueError("MPCParams: need eps_abs > 0, eps_rel >= 0, max_iter >= 1, check_termination >= 1, "
+                         f"scaling >= 0, max_solve_time_s >= 0, guard_tolerance >= 0 (got {p})")
+    for k in ("Qx", "Qv", "R_u"):
+        if not np.all(np.isfinite(out[k]) & (out[k] >= 0)):
+            raise ValueError(f"MPCParams: weights {k} must be finite and >= 0")
+    for k in ("R", "u_max", "du_max"):
+        if not np.all(np.isfinite(out[k]) & (out[k] > 0)):
+            raise ValueError(f"MPCParams.{k}: expected finite values > 0 (R > 0 keeps the QP strictly convex)")
+    return out
+
+
+class _Problem:
+    """Shape-dependent constants shared by MPC and NaiveMPC: constraint matrix, index tables."""
+
+    def __init__(self, n: int, N_p: int, N_c: int):
+        self.n, self.N_p, self.N_c = n, N_p, N_c
+        self.nz = n * N_c  # variable (c, i) at index c*n + i: time-major
+        # A = [I ; L ⊗ I]: rows 0..nz-1 bound Δu, rows nz..2nz-1 bound u(c) = u_prev + Σ_{c'<=c} Δu(c').
+        L = np.tril(np.ones((N_c, N_c)))
+        self.A = sp.vstack([sp.identity(self.nz), sp.kron(L, sp.identity(n))], format="csc")
+        self.A.sort_indices()
+
+
+def fallback_command(u_prev, target, u_max, du_max) -> np.ndarray:
+    """target moved at most du_max from u_prev, then clipped to ±u_max: inside both bounds if |u_prev| <= u_max."""
+    # np.minimum/np.maximum: same result as np.clip at a third of its call overhead (hot path).
+    u = np.minimum(np.maximum(target, u_prev - du_max), u_prev + du_max)
+    return np.minimum(np.maximum(u, -u_max), u_max)
+
+
+def so3_log(R) -> np.ndarray:
+    """Rotation vector(s) of rotation matrix(es) R (..., 3, 3) -> (..., 3); exact near 0 and near pi.
+
+    Vectorised so a whole horizon of references (log(R_ref(k) R_0ᵀ)) costs one call.
+    """
+    R = np.asarray(R, dtype=float)
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    theta = np.arccos(cos)
+    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    sin = np.sin(theta)
+    small = theta < 1e-6
+    # theta / (2 sin theta), with its series near 0 (avoids 0/0).
+    scale = np.where(small, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
+    out = scale[..., None] * w
+    near_pi = theta > np.pi - 1e-3
+    if np.any(near_pi):
+        # There w -> 0 carries no axis: use (R + Rᵀ)/2 - cos I = (1 - cos) a aᵀ and the sign of w.
+        Rp = R[near_pi]
+        S = (Rp + np.swapaxes(Rp, -1, -2)) / 2.0 - cos[near_pi][..., None, None] * np.eye(3)
+        j = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+        col = np.take_along_axis(S, j[:, None, None], axis=-1)[..., 0]
+        axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
+        sign = np.where(np.sum(axis * w[near_pi], axis=-1) < 0, -1.0, 1.0)
+        out[near_pi] = (sign * theta[near_pi])[:, None] * axis
+    return out
+
+
+class MPC:
+    """The condensed MPC with OSQP set up once and updated in place every period."""
+
+    def __init__(self, n_joints: int, params: MPCParams):
+        self.n = int(n_joints)
+        self.params = params
+        w = check_params(params, self.n)
+        self._Qx, self._Qv, self._R, self._Ru = w["Qx"], w["Qv"], w["R"], w["R_u"]
+        self.u_max, self.du_max = w["u_max"], w["du_max"]
+        n, Np, Nc = self.n, int(params.N_p), int(params.N_c)
+        self.N_p, self.N_c, self.t_c = Np, Nc, float(params.t_c)
+        self._prob = _Problem(n, Np, Nc)
+        nz = self._prob.nz
+        # Toeplitz index table: Pd[i, k-1, c] = step_response_i[k-1-c] for k-1 >= c, else the zero column.
+        kk = np.arange(Np)[:, None]
+        cc = np.arange(Nc)[None, :]
+        self._toep = np.where(kk >= cc, kk - cc, Np)  # (Np, Nc)
+        self._zero_col = np.zeros((n, 1))
+        self._k = np.arange(1, Np + 1, dtype=float)
+        self._k_tc = self._k * self.t_c
+        # u(m) = u_prev + Σ_c M[m, c] Δu(c): Δu(c) acts from period c on; after N_c the last u is held.
+        M = (np.arange(Nc)[None, :] <= np.minimum(np.arange(Np), Nc - 1)[:, None]).astype(float)
+        self._Mt1 = M.sum(axis=0)  # (Nc,) for the gradient of the R_u term
+        self._joint_blocks = self._Ru[:, None, None] * (M.T @ M) + self._R[:, None, None] * np.eye(Nc)
+        # Upper triangle of the (dense) Hessian in CSC order: column j holds rows 0..j. Passed with explicit
+        # entries everywhere so the sparsity pattern never changes and update(Px=...) always applies.
+        cols, rows = np.tril_indices(nz)
+        self._triu_rows, self._triu_cols = rows.astype(np.int64), cols
+        (cr, ir), (cc_, jc) = np.divmod(rows, n), np.divmod(cols, n)  # variable index = c*n + i
+        self._triu_from_H = ((ir * Nc + cr) * n + jc) * Nc + cc_
+        blocks = np.zeros((nz, nz))
+        for i in range(n):  # set-up only: R on Δu and R_u on u, one (Nc, Nc) block per joint
+            blocks[i::n, i::n] = self._joint_blocks[i]
+        self._Px_const = blocks[rows, cols]
+        self._P_indptr = np.concatenate([[0], np.cumsum(np.arange(1, nz + 1))]).astype(np.int64)
+        self._lo = np.concatenate([-np.tile(self.du_max, Nc), np.zeros(nz)])
+        self._hi = np.concatenate([np.tile(self.du_max, Nc), np.zeros(nz)])
+        self._solver: osqp.OSQP | None = None
+        # Fallback state: last accepted plan and how many periods old it is.
+        self._plan: np.ndarray | None = None  # (Nc, n)
+        self._plan_age = 0
+        self._last_u = np.zeros(n)
+        # Counters (read by the node for diagnostics).
+        self.solves = 0
+        self.failures = 0  # periods answered by a fallback
+        self.consecutive_failures = 0
+        self.rejected_inputs = 0  # non-finite or non-positive inputs refused before the solver
+        self.guard_clips = 0  # last-guard clips larger than guard_tolerance
+        self.last_status = "none"
+
+    # -- model -----------------------------------------------------------------------------------
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev):
+        """Condensed QP (cost/2 form): P (nz, nz) dense symmetric, q (nz,), l (2nz,), u (2nz,); variable c*n + i."""
+        Px, g, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev)
+        nz = self._prob.nz
+        P = np.zeros((nz, nz))
+        P[self._triu_rows, self._triu_cols] = Px
+        return P + np.triu(P, 1).T, g, lo, hi
+
+    def _build(self, J, x0, qd0, T_m, X_d, u_prev):
+        """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u.
+
+        Closed forms per joint (a = exp(-t_c/T_m), k = 1..N_p periods ahead), from integrating eq. (3):
+          q̇(k) = a^k q̇0 + (1 - a^k) u            for u held constant from period 0 on,
+          Δq(k) = T_m (1 - a^k) q̇0 + (k t_c - T_m (1 - a^k)) u     (eq. 6 with t = k t_c).
+        A Δu applied from period c on acts like such a step started c periods later, so the prediction
+        matrices are Toeplitz in (k - c) and are filled by indexing these two vectors: no loop, no matrix power.
+        """
+        n, Np, Nc = self.n, self.N_p, self.N_c
+        pw = np.exp(np.outer(-self.t_c / T_m, self._k))  # a^k, k = 1..Np, (n, Np)
+        Vc = 1.0 - pw  # q̇ response to a unit step of u
+        Hc = self._k_tc - T_m[:, None] * Vc  # Δq response to a unit step of u
+        # Pd[i, k-1, c]: weight of Δu_i(c) in Δq_i(k) (zero for k <= c), Pv the same for q̇_i(k).
+        Pd = np.concatenate([Hc, self._zero_col], axis=1)[:, self._toep]
+        Pv = np.concatenate([Vc, self._zero_col], axis=1)[:, self._toep]
+        # Free response (Δu = 0: u held at u_prev).
+        d_free = (T_m * qd0)[:, None] * Vc + u_prev[:, None] * Hc
+        v_free = qd0[:, None] * pw + u_prev[:, None] * Vc
+        e_x = x0 + d_free.T @ J.T - X_d[:, :6]  # (Np, 6) predicted pose error
+        e_v = v_free.T @ J.T - X_d[:, 6:]
+        # Hessian: H[(c,i),(d,j)] = W_x[i,j] Σ_k Pd[i,k,c] Pd[j,k,d] + (same for v), W = Jᵀ Q J.
+        Wx = (J.T * self._Qx) @ J
+        Wv = (J.T * self._Qv) @ J
+        Ad = Pd.transpose(1, 0, 2).reshape(Np, n * Nc)  # (k, (i,c))
+        Av = Pv.transpose(1, 0, 2).reshape(Np, n * Nc)
+        H = (Ad.T @ Ad).reshape(n, Nc, n, Nc) * Wx[:, None, :, None]  # indexed [i, c, j, d]
+        H += (Av.T @ Av).reshape(n, Nc, n, Nc) * Wv[:, None, :, None]
+        # Gather the upper triangle straight from [i, c, j, d] order and add the constant R / R_u blocks.
+        Px = H.reshape(-1)[self._triu_from_H] + self._Px_const
+        gx = (e_x * self._Qx) @ J  # (Np, n)
+        gv = (e_v * self._Qv) @ J
+        g = np.einsum("ikc,ki->ci", Pd, gx) + np.einsum("ikc,ki->ci", Pv, gv)
+        g += self._Mt1[:, None] * (self._Ru * u_prev)[None, :]
+        lo = self._lo.copy()
+        hi = self._hi.copy()
+        lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
+        hi[self._prob.nz:].reshape(Nc, n)[:] = self.u_max - u_prev
+        return Px, g.reshape(-1), lo, hi
+
+    # -- solve -----------------------------------------------------------------------------------
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev) -> MPCResult:
+        """One control period: the command u(0) and the plan. Never raises on bad values (→ fallback)."""
+        t0 = time.perf_counter()
+        n, Nc = self.n, self.N_c
+        J = np.asarray(J, dtype=float)
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        qd0 = np.asarray(qd0, dtype=float).reshape(-1)
+        T_m = np.asarray(T_m, dtype=float).reshape(-1)
+        X_d = np.asarray(X_d, dtype=float)
+        u_prev = np.asarray(u_prev, dtype=float).reshape(-1)
+        expect = {"J": (J, (6, n)), "x0": (x0, (6,)), "qd0": (qd0, (n,)), "T_m": (T_m, (n,)),
+                  "X_d": (X_d, (self.N_p, 12)), "u_prev": (u_prev, (n,))}
+        for name, (arr, shape) in expect.items():
+            if arr.shape != shape:
+                raise ValueError(f"MPC.solve: {name} has shape {arr.shape}, expected {shape}")
+        if not np.all(np.isfinite(u_prev)):
+            self.rejected_inputs += 1
+            u_prev = self._last_u.copy()
+        # A previous command outside ±u_max would make the rate bound and the velocity bound conflict.
+        u_prev = np.minimum(np.maximum(u_prev, -self.u_max), self.u_max)
+        bad = self._bad_input(J, x0, qd0, T_m, X_d)
+        if bad:
+            self.rejected_inputs += 1
+            return self._fallback(u_prev, bad, t0)
+        Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev)
+        try:
+            if self._solver is None:
+                solver = osqp.OSQP()
+                P_csc = sp.csc_matrix((Px, self._triu_rows, self._P_indptr), shape=(self._prob.nz, self._prob.nz))
+                solver.setup(P_csc, q, self._prob.A, lo, hi, **_osqp_settings(self.params))
+                self._solver = solver
+            else:
+                # OSQP warm-starts from its last iterate (warm_starting=True). Measured on the bench sequence:
+                # median 5 iterations, against 10 when starting from the plan shifted by one period.
+                self._solver.update(Px=Px, q=q, l=lo, u=hi)
+            res = self._solver.solve(raise_error=False)
+        except (osqp.OSQPException, ValueError) as e:  # OSQP refused the data: answer safely, say why
+            return self._fallback(u_prev, f"solver error: {type(e).__name__} {e.args}", t0)
+        self.solves += 1
+        status = _ACCEPTED.get(res.info.status)
+        z = res.x
+        if status is None or z is None or not np.all(np.isfinite(z)):
+            return self._fallback(u_prev, f"solver: {res.info.status}", t0, res.info)
+        du = z.reshape(Nc, n)
+        seq = np.minimum(np.maximum(u_prev + np.cumsum(du, axis=0), -self.u_max), self.u_max)
+        u_cmd = fallback_command(u_prev, seq[0], self.u_max, self.du_max)  # the last guard
+        clipped = bool(np.max(np.abs(u_cmd - seq[0])) > self.params.guard_tolerance)
+        self.guard_clips += clipped
+        seq[0] = u_cmd
+        tol = 10.0 * self.params.eps_abs + 1e-9  # a bound counts as active within the solver's tolerance
+        active = int(np.count_nonzero(np.abs(du) > self.du_max - tol)
+                     + np.count_nonzero(np.abs(seq) > self.u_max - tol))
+        self._plan, self._plan_age = seq, 0
+        self.consecutive_failures = 0
+        self._last_u = u_cmd.copy()
+        self.last_status = status
+        return MPCResult(u=u_cmd, status=status, iterations=int(res.info.iter), solve_time_s=res.info.run_time,
+                         active_constraints=active, u_sequence=seq, total_time_s=time.perf_counter() - t0,
+                         clipped=clipped)
+
+    def reset(self) -> None:
+        """Forget the plan and the warm start (e.g. after the arm was stopped by someone else)."""
+        self._plan, self._plan_age = None, 0
+        if self._solver is not None:  # a cold start next time: the last iterate belongs to another motion
+            self._solver.warm_start(x=np.zeros(self._prob.nz), y=np.zeros(2 * self._prob.nz))
+        self._last_u = np.zeros(self.n)
+        self.consecutive_failures = 0
+
+    # -- helpers ---------------------------------------------------------------------------------
+    @staticmethod
+    def _bad_input(J, x0, qd0, T_m, X_d) -> str:
+        # One reduction in the common case (a NaN or inf anywhere makes the sum non-finite), details if not.
+        if math.isfinite(J.sum() + x0.sum() + qd0.sum() + T_m.sum() + X_d.sum()) and T_m.min() > 0:
+            return ""
+        for name, arr in (("J", J), ("x0", x0), ("qd0", qd0), ("T_m", T_m), ("X_d", X_d)):
+            if not np.all(np.isfinite(arr)):
+                return f"rejected input: non-finite {name}"
+        if np.any(T_m <= 0):
+            return "rejected input: T_m must be > 0"
+        return ""
+
+    def _fallback(self, u_prev, reason: str, t0: float, info=None) -> MPCResult:
+        """Shifted previous plan while it lasts, then a ramp to zero at the rate limit; always inside both bounds.
+
+        The zero fallback decelerates by at most du_max per period (|u| only shrinks, so it stays inside ±u_max):
+        a velocity-controlled joint is never asked for a step to zero.
+        """
+        self.failures += 1
+        self.consecutive_failures += 1
+        self._plan_age += 1
+        if self._plan is not None and self._plan_age < self.N_c:
+            target = self._plan[self._plan_age]
+            status = "fallback_shifted"
+            rest = self._plan[self._plan_age:]
+            seq = np.vstack([rest, np.repeat(rest[-1:], self.N_c - len(rest), axis=0)])
+        else:
+            target = np.zeros(self.n)
+            status = "fallback_zero"
+            steps = np.arange(1, self.N_c + 1)[:, None] * self.du_max
+            seq = np.sign(u_prev) * np.maximum(np.abs(u_prev) - steps, 0.0)
+        u_cmd = fallback_command(u_prev, target, self.u_max, self.du_max)
+        seq = seq.copy()
+        seq[0] = u_cmd
+        self._last_u = u_cmd.copy()
+        self.last_status = status
+        return MPCResult(u=u_cmd, status=status,
+                         iterations=int(info.iter) if info is not None else 0,
+                         solve_time_s=float(info.run_time) if info is not None else 0.0,
+                         u_sequence=seq, reason=reason, total_time_s=time.perf_counter() - t0)
+
+
+class NaiveMPC:
+    """The same QP built the textbook way: Python loops over the horizon, a fresh OSQP setup every period.
+
+    It exists as the benchmark's point of comparison and as an independent check of MPC's vectorised
+    condensing (the tests require the same solution). It simulates the joint-space state s = [Δq, q̇] with
+    14x14 matrices, lifts it with loops, and forms ΦᵀQΦ explicitly. No fallback logic: it returns the raw
+    OSQP solution with its status.
+    """
+
+    def __init__(self, n_joints: int, params: MPCParams):
+        self.n = int(n_joints)
+        self.params = params
+        w = check_params(params, self.n)
+        self._Qx, self._Qv, self._R, self._Ru = w["Qx"], w["Qv"], w["R"], w["R_u"]
+        self.u_max, self.du_max = w["u_max"], w["du_max"]
+        self.N_p, self.N_c, self.t_c = int(params.N_p), int(params.N_c), float(params.t_c)
+
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev):
+        n, Np, Nc, tc = self.n, self.N_p, self.N_c, self.t_c
+        a = np.exp(-tc / T_m)
+        b = T_m * (1 - a)
+        c = tc - b
+        Ad = np.block([[np.eye(n), np.diag(b)], [np.zeros((n, n)), np.diag(a)]])
+        Bd = np.vstack([np.diag(c), np.diag(1 - a)])
+        C = np.block([[J, np.zeros((6, n))], [np.zeros((6, n)), J]])  # y = [J Δq; J q̇]
+        # Lifted map from U = [u(0); ...; u(Np-1)] to Y = [y(1); ...; y(Np)], and the free response.
+        Phi_U = np.zeros((12 * Np, n * Np))
+        free = np.zeros(12 * Np)
+        s = np.concatenate([np.zeros(n), qd0])
+        CAB = []  # C A^p B, p = 0..Np-1: the Markov parameters
+        AB = Bd
+        for _ in range(Np):
+            CAB.append(C @ AB)
+            AB = Ad @ AB
+        for k in range(1, Np + 1):
+            s = Ad @ s
+            free[12 * (k - 1):12 * k] = C @ s
+            for j in range(k):
+                Phi_U[12 * (k - 1):12 * k, n * j:n * (j + 1)] = CAB[k - 1 - j]
+        # U = 1 ⊗ u_prev + T Z with Z = [Δu(0); ...; Δu(Nc-1)].
+        T = np.zeros((n * Np, n * Nc))
+        for m in range(Np):
+            for cc in range(min(m, Nc - 1) + 1):
+                T[n * m:n * (m + 1), n * cc:n * (cc + 1)] = np.eye(n)
+        U0 = np.tile(u_prev, Np)
+        Phi = Phi_U @ T
+        ref = np.zeros(12 * Np)
+        q_w = np.zeros(12 * Np)
+        for k in range(Np):
+            ref[12 * k:12 * k + 6] = X_d[k, :6] - x0
+            ref[12 * k + 6:12 * k + 12] = X_d[k, 6:]
+            q_w[12 * k:12 * k + 6] = self._Qx
+            q_w[12 * k + 6:12 * k + 12] = self._Qv
+        e0 = free + Phi_U @ U0 - ref
+        P = Phi.T @ (q_w[:, None] * Phi) + np.diag(np.tile(self._R, Nc))
+        Ru_big = np.diag(np.tile(self._Ru, Np))
+        P += T.T @ Ru_big @ T
+        q = Phi.T @ (q_w * e0) + T.T @ (Ru_big @ U0)
+        L = np.zeros((n * Nc, n * Nc))
+        for r in range(Nc):
+            for cc in range(r + 1):
+                L[n * r:n * (r + 1), n * cc:n * (cc + 1)] = np.eye(n)
+        A = np.vstack([np.eye(n * Nc), L])
+        lo = np.concatenate([-np.tile(self.du_max, Nc), -np.tile(self.u_max, Nc) - np.tile(u_prev, Nc)])
+        hi = np.concatenate([np.tile(self.du_max, Nc), np.tile(self.u_max, Nc) - np.tile(u_prev, Nc)])
+        return P, q, A, lo, hi
+
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev) -> MPCResult:
+        t0 = time.perf_counter()
+        u_prev = np.clip(np.asarray(u_prev, dtype=float), -self.u_max, self.u_max)
+        P, q, A, lo, hi = self.build_qp(np.asarray(J, float), np.asarray(x0, float), np.asarray(qd0, float),
+                                        np.asarray(T_m, float), np.asarray(X_d, float), u_prev)
+        solver = osqp.OSQP()
+        solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), lo, hi, **_osqp_settings(self.params))
+        res = solver.solve(raise_error=False)
+        status = _ACCEPTED.get(res.info.status, res.info.status)
+        seq = u_prev + np.cumsum(res.x.reshape(self.N_c, self.n), axis=0)
+        return MPCResult(u=seq[0].copy(), status=status, iterations=int(res.info.iter),
+                         solve_time_s=res.info.run_time, u_sequence=seq, total_time_s=time.perf_counter() - t0)
+
+
+class LagJointPlant:
+    """Joints as exact first-order lags (paper eq. 1) under a zero-order-hold command, with given kinematics.
+
+    A kinematic test plant for closed-loop checks of the control laws (tests, bench): the MPC's own model
+    integrated at the physics step, not the dynamic simulator (gen3_sim). ``fk_jacobian(q) -> (p, R, J)``.
+    """
+
+    def __init__(self, fk_jacobian, q0, T_m, dt: float = 0.001, qd0=None):
+        self.fk_jacobian = fk_jacobian
+        self.q = np.array(q0, dtype=float)
+        self.qd = np.zeros_like(self.q) if qd0 is None else np.array(qd0, dtype=float)
+        self.T_m = np.array(T_m, dtype=float)
+        self.dt = float(dt)
+
+    def step(self, u, duration: float) -> None:
+        """Hold u for ``duration`` (a multiple of dt), integrating exactly per step."""
+        a = np.exp(-self.dt / self.T_m)
+        b = self.T_m * (1 - a)
+        for _ in range(int(round(duration / self.dt))):
+            self.q += b * self.qd + (self.dt - b) * u
+            self.qd = a * self.qd + (1 - a) * u
+
+    def state(self):
+        p, R, J = self.fk_jacobian(self.q)
+        return p, R, J

@@ -1,0 +1,142 @@
+"""The control-law facade: every kind keeps its command inside ±u_max and the Δu bound, tracks the reference
+from the home pose on a moving base (closed loop on the MPC's first-order-lag plant), and handles bad input."""
+import numpy as np
+import pytest
+
+from arm_mpc_controller.controllers import KINDS, Controller, ControllerConfig
+from arm_mpc_controller.mpc import LagJointPlant, MPCParams
+from arm_mpc_controller.reference import matrix_to_quat, pose_errors, rotvec_to_quat, so3_exp
+from gen3_sim.model import load_gen3_model
+
+Q_HOME = np.array([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973])
+T_C = 0.01
+
+
+def vessel(t):
+    """A small rolling, heaving vessel: pose in world and body twist (derivatives exact for roll/heave)."""
+    t = np.atleast_1d(t)
+    z = 0.05 * np.sin(2 * np.pi * t / 4.0)
+    dz = 0.05 * 2 * np.pi / 4.0 * np.cos(2 * np.pi * t / 4.0)
+    roll = 0.03 * np.sin(2 * np.pi * t / 5.0)
+    droll = 0.03 * 2 * np.pi / 5.0 * np.cos(2 * np.pi * t / 5.0)
+    p = np.stack([np.zeros_like(t), np.zeros_like(t), z], -1)
+    q = rotvec_to_quat(np.stack([roll, np.zeros_like(t), np.zeros_like(t)], -1))
+    # body linear velocity = Rᵀ ṗ
+    vb = np.stack([np.zeros_like(t), np.sin(roll) * dz, np.cos(roll) * dz], -1)
+    wb = np.stack([droll, np.zeros_like(t), np.zeros_like(t)], -1)
+    return p, q, vb, wb
+
+
+class Track:
+    def sample(self, t):
+        p, q, vb, wb = vessel(t)
+        return {"p": p, "quat": q, "v_body": vb, "w_body": wb}
+
+
+def make(kind, **mpc_kw):
+    cfg = ControllerConfig(kind=kind, mpc=MPCParams(max_solve_time_s=0.0, **mpc_kw))
+    return Controller(cfg, oracle_track=Track() if kind == "oracle" else None)
+
+
+def closed_loop(ctl, duration=1.5, T_m_true=0.05):
+    model = load_gen3_model()
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, T_m_true))
+    us, errs = [], []
+    ts = np.arange(0.0, duration, T_C)
+    off = ctl.config.base_offset
+    # base history before the start (the node gives the law every sample <= t)
+    for tb in np.arange(-3.0, 0.0, T_C):
+        ctl.add_base_sample(tb, *(a[0] for a in vessel(tb)))
+    for t in ts:
+        ctl.add_base_sample(t, *(a[0] for a in vessel(t)))
+        out = ctl.step(t, plant.q, plant.qd, np.full(7, T_m_true))
+        us.append(out.u)
+        # world pose of the end effector
+        p, q, _, _ = (a[0] for a in vessel(t))
+        R_u = so3_exp(_rv(q))
+        p_ee, R_ee = model.fk(plant.q)
+        p_w = p + R_u @ (off.xyz + off.R @ p_ee)
+        errs.append(pose_errors(p_w, R_u @ off.R @ R_ee, out.p_ref_world, out.R_ref_world))
+        plant.step(out.u, T_C)
+    return np.array(us), np.array(errs), out
+
+
+def _rv(q):
+    from arm_mpc_controller.reference import quat_to_rotvec
+    return quat_to_rotvec(q)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_commands_within_bounds_and_tracks(kind):
+    ctl = make(kind)
+    us, errs, out = closed_loop(ctl)
+    u_max, du_max = ctl.u_max, ctl.du_max
+    assert np.all(np.abs(us) <= u_max + 1e-9)
+    du = np.diff(np.vstack([np.zeros(7), us]), axis=0)
+    assert np.all(np.abs(du) <= du_max + 1e-9)
+    # the vessel moves (5 cm heave, 1.7° roll): a controller that did nothing would be off by cm and degrees
+    # The paper's Jacobian-transpose IK with the baselines' default gains lags the moving circle (0.16 m/s,
+    # yaw 18°/s) by up to ~12 cm / 20° on this plant: for it only boundedness is asserted here (see the report).
+    assert np.mean(errs[50:, 0]) < (0.15 if kind == "ik" else 0.02), kind
+    assert np.degrees(np.mean(errs[50:, 1])) < (30.0 if kind == "ik" else 1.0), kind
+    assert out.info["solve_time_ms"] >= 0.0 and "prediction_nrmse" in out.info
+
+
+def test_doing_nothing_would_be_clearly_worse():
+    """Makes the tracking thresholds above meaningful: the zero command drifts far off."""
+    ctl = make("ik")
+    model = load_gen3_model()
+    errs = []
+    for t in np.arange(0.0, 1.5, T_C):
+        p, q, _, _ = (a[0] for a in vessel(t))
+        ref = ctl.reference.at(t)
+        R_u = so3_exp(_rv(q))
+        p_ee, R_ee = model.fk(Q_HOME)
+        p_w = p + R_u @ (ctl.config.base_offset.xyz + p_ee)
+        errs.append(pose_errors(p_w, R_u @ R_ee, ref.p[0], ref.R[0]))
+    errs = np.array(errs)
+    assert np.mean(errs[50:, 0]) > 0.03 or np.degrees(np.mean(errs[50:, 1])) > 1.5
+
+
+def test_large_steps_are_rate_limited_and_saturated():
+    """Far from the reference the laws ask for big velocities: the facade keeps both bounds."""
+    for kind in ("ik", "dls", "mpc"):
+        ctl = make(kind)
+        ctl.add_base_sample(0.0, [0, 0, -0.4], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+        prev = np.zeros(7)
+        for k in range(30):
+            out = ctl.step(k * T_C, Q_HOME + 0.3, np.zeros(7))
+            assert np.all(np.abs(out.u) <= ctl.u_max + 1e-9)
+            assert np.all(np.abs(out.u - prev) <= ctl.du_max + 1e-9)
+            prev = out.u
+        assert np.max(np.abs(prev)) > 0.3  # it does move
+
+
+def test_T_m_use_per_kind():
+    mpc, fixed = make("mpc"), make("mpc_fixed_tm")
+    assert mpc.uses_T_m and not fixed.uses_T_m
+    for c in (mpc, fixed):
+        c.add_base_sample(0.0, [0, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+    assert mpc.step(0.0, Q_HOME, np.zeros(7), np.full(7, 0.08)).info["T_m_source"] == "observer"
+    assert mpc.step(0.01, Q_HOME, np.zeros(7), None).info["T_m_source"] == "nominal_fallback"
+    assert mpc.T_m_fallbacks == 1
+    assert fixed.step(0.0, Q_HOME, np.zeros(7), np.full(7, 0.08)).info["T_m_source"] == "nominal"
+
+
+def test_non_finite_joint_state_decelerates_within_bounds():
+    ctl = make("dls")
+    ctl.add_base_sample(0.0, [0, 0, -0.2], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+    for k in range(10):
+        out = ctl.step(k * T_C, Q_HOME + 0.2, np.zeros(7))
+    u_before = out.u
+    out = ctl.step(0.1, np.full(7, np.nan), np.zeros(7))
+    assert out.status == "rejected_input" and ctl.rejected_inputs == 1
+    assert np.all(np.abs(out.u) <= np.abs(u_before) + 1e-12)
+    assert np.all(np.abs(out.u - u_before) <= ctl.du_max + 1e-12)
+
+
+def test_config_is_checked():
+    with pytest.raises(ValueError, match="kind"):
+        ControllerConfig(kind="pid")
+    with pytest.raises(ValueError, match="oracle"):
+        Controller(ControllerConfig(kind="oracle"))

@@ -1,0 +1,138 @@
+"""Base-motion predictors: the AR model predicts wave-like motion 0.2 s ahead (NRMSE < 0.05), beats the naive
+predictors, measures its own horizon-end error, and refuses bad samples."""
+import numpy as np
+import pytest
+
+from arm_mpc_controller.predictor import (ARPredictor, ConstantVelocityPredictor, HoldPredictor, OraclePredictor,
+                                          PredictorParams, make_predictor)
+from arm_mpc_controller.reference import quat_conj, quat_mul, quat_to_rotvec, rotvec_to_quat
+
+T_C, N_P = 0.01, 20  # horizon end 0.2 s
+
+
+def waves(t):
+    """Sum of sines with wave-like periods (3-9 s): positions (m) and a small attitude rotation vector (rad)."""
+    p = np.stack([0.3 * np.sin(2 * np.pi * t / 5.0) + 0.1 * np.sin(2 * np.pi * t / 3.1 + 1),
+                  0.2 * np.sin(2 * np.pi * t / 6.3 + 0.5),
+                  0.4 * np.sin(2 * np.pi * t / 4.4 + 2) + 0.05 * np.sin(2 * np.pi * t / 1.7)], -1)
+    r = np.stack([0.05 * np.sin(2 * np.pi * t / 5.5),
+                  0.03 * np.sin(2 * np.pi * t / 4.0 + 1) + 0.01 * np.sin(2 * np.pi * t / 2.2),
+                  0.02 * np.sin(2 * np.pi * t / 9.0)], -1)
+    return p, r
+
+
+def run(pred, duration=40.0, noise=0.002, seed=3):
+    rng = np.random.default_rng(seed)
+    ts = np.arange(0.0, duration, T_C)
+    P, Rv = waves(ts)
+    Pn = P + noise * rng.standard_normal(P.shape)
+    Qn = rotvec_to_quat(Rv + 0.1 * noise * rng.standard_normal(Rv.shape))
+    errs, true = [], []
+    for i, t in enumerate(ts):
+        pred.add_sample(t, Pn[i], Qn[i])
+        if t >= 5.0 and t + N_P * T_C < duration:
+            out = pred.predict(t, t + T_C * np.arange(1, N_P + 1))
+            pt, rt = waves(np.array([t + N_P * T_C]))
+            q_pred = _quat(out.R[-1])
+            r_err = quat_to_rotvec(quat_mul(quat_conj(rotvec_to_quat(rt[0])), q_pred))
+            errs.append(np.concatenate([out.p[-1] - pt[0], r_err]))
+            true.append(np.concatenate([pt[0], rt[0]]))
+    errs, true = np.array(errs), np.array(true)
+    return np.sqrt(np.mean(errs**2, axis=0)) / np.std(true, axis=0)
+
+
+def _quat(R):
+    from arm_mpc_controller.reference import matrix_to_quat
+    return matrix_to_quat(R)
+
+
+def test_ar_predicts_sum_of_sines_02s_ahead_with_small_nrmse():
+    pred = ARPredictor(PredictorParams())
+    nrmse_true = run(pred)  # against the noise-free signal, computed here
+    overall = np.sqrt(np.mean(nrmse_true**2))
+    assert overall < 0.05, nrmse_true
+    # the predictor's own online measure (against the noisy samples) agrees
+    st = pred.error_stats()
+    assert st["n"] > 3000
+    assert st["nrmse_overall"] < 0.05, st["nrmse"]
+    assert pred.fits >= 30  # refitted on the sliding window, about once a second
+
+
+def test_ar_beats_naive_predictors():
+    ar = np.sqrt(np.mean(run(ARPredictor(PredictorParams()), duration=25.0) ** 2))
+    cv = np.sqrt(np.mean(run(ConstantVelocityPredictor(), duration=25.0) ** 2))
+    hold = np.sqrt(np.mean(run(HoldPredictor(), duration=25.0) ** 2))
+    assert cv > 3 * ar and hold > 3 * ar
+    assert hold > 0.1  # holding the last pose 0.2 s ahead is clearly wrong for this motion
+
+
+def test_velocities_are_consistent_with_predicted_poses():
+    pred = ARPredictor(PredictorParams())
+    ts = np.arange(0.0, 10.0, T_C)
+    P, Rv = waves(ts)
+    for i, t in enumerate(ts):
+        pred.add_sample(t, P[i], rotvec_to_quat(Rv[i]))
+    t = ts[-1]
+    times = t + T_C * np.arange(1, N_P + 1)
+    out = pred.predict(t, times)
+    # velocities are the derivative of the predicted poses (finite differences of the prediction itself) ...
+    h = 1e-3
+    fine = pred.predict(t, np.concatenate([times - h, times + h]))
+    dp_pred = (fine.p[N_P:] - fine.p[:N_P]) / (2 * h)
+    assert np.allclose(out.v_world, dp_pred, atol=0.01 * np.max(np.abs(dp_pred)))
+    w_pred = np.array([quat_to_rotvec(quat_mul(quat_conj(_quat(fine.R[k])), _quat(fine.R[N_P + k]))) / (2 * h)
+                       for k in range(N_P)])
+    assert np.allclose(out.w_body, w_pred, atol=0.02 * np.max(np.abs(w_pred)))
+    # ... and close to the true motion's (the prediction error grows along the horizon)
+    dP = (waves(times + h)[0] - waves(times - h)[0]) / (2 * h)
+    assert np.max(np.abs(out.v_world - dP)) < 0.1 * np.max(np.abs(dP))
+
+
+def test_constant_velocity_uses_twist_and_hold_stays():
+    cv, hold = ConstantVelocityPredictor(), HoldPredictor()
+    q = rotvec_to_quat(np.array([0.0, 0.0, np.pi / 2]))  # yawed 90°: body x is world y
+    for p in (cv, hold):
+        p.add_sample(0.0, [1.0, 2.0, 3.0], q, v_body=[1.0, 0.0, 0.0], w_body=[0.0, 0.0, 0.5])
+    out = cv.predict(0.0, [0.2])
+    assert np.allclose(out.p[0], [1.0, 2.2, 3.0])
+    assert np.allclose(out.v_world[0], [0.0, 1.0, 0.0])
+    yaw = quat_to_rotvec(_quat(out.R[0]))[2]
+    assert yaw == pytest.approx(np.pi / 2 + 0.1)
+    out = hold.predict(0.0, [0.2])
+    assert np.allclose(out.p[0], [1.0, 2.0, 3.0]) and np.allclose(out.v_world, 0.0)
+
+
+def test_bad_and_out_of_order_samples_are_refused_and_counted():
+    pred = make_predictor(PredictorParams(kind="ar"))
+    assert pred.add_sample(0.0, [0, 0, 0], [0, 0, 0, 1])
+    assert not pred.add_sample(0.01, [np.nan, 0, 0], [0, 0, 0, 1])
+    assert not pred.add_sample(0.02, [0, 0, 0], [0, 0, 0, 0])      # zero quaternion
+    assert not pred.add_sample(0.0, [0, 0, 0], [0, 0, 0, 1])       # not newer
+    assert not pred.add_sample(0.03, [0, 0, 0], [0, 0, 0, 1], v_body=[np.inf, 0, 0])
+    assert pred.rejected == 4 and pred.n_samples == 1
+    # before enough history the AR predictor falls back to constant velocity, and says so
+    pred.predict(0.0, [0.1])
+    assert pred.fallbacks == 1 and not pred.fitted
+
+
+def test_parameters_are_checked():
+    with pytest.raises(ValueError, match="kind"):
+        PredictorParams(kind="wavelet")
+    with pytest.raises(ValueError, match="window_s"):
+        PredictorParams(order=50, window_s=1.0)
+
+
+class _Track:
+    """A recorded track in the BaseMotionTrack sample() format (dict of arrays at bag-relative times)."""
+
+    def sample(self, t):
+        t = np.atleast_1d(t)
+        p, r = waves(t)
+        return {"p": p, "quat": rotvec_to_quat(r), "v_body": np.zeros_like(p), "w_body": np.zeros_like(p)}
+
+
+def test_oracle_returns_the_true_future_with_offset():
+    o = OraclePredictor(_Track(), time_offset=1.5)
+    assert not o.realisable
+    out = o.predict(2.0, [2.1, 2.2])
+    assert np.allclose(out.p, waves(np.array([3.6, 3.7]))[0])
