@@ -233,10 +233,19 @@ def _fmt(v) -> str:
 def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param], args=None) -> int:
     """The `main` of every node: init, check parameter files, spin under the EventsExecutor, clean exit.
 
-    Bad parameters end in one line on stderr and exit code 2; Ctrl-C and SIGTERM end quietly with 0.
+    Bad parameters end in one line on stderr and exit code 2; SIGINT and SIGTERM end quietly with 0; a node
+    that sets ``done = True`` (the sim at its ``duration_s``) ends the loop with its ``exit_code``.
+
+    Why a loop of ``spin_once`` and our own signal handlers: the EventsExecutor's ``spin()`` stays in C++ and
+    neither rclpy's SIGINT handler nor a Python one ever stops it, and rclpy's handler ignores SIGTERM; with a
+    0.1 s timeout each ``spin_once`` returns to Python, so a signal ends the node within 0.1 s. Per message it
+    costs the same (~37 us a publish-callback round trip here).
     """
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     args = sys.argv if args is None else args
     try:
@@ -245,13 +254,16 @@ def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param
     except ParameterError as e:
         print(f"{node_name}: {e}", file=sys.stderr)
         return 2
-    rclpy.init(args=args)
+    stop = []
+    previous = {sig: signal.signal(sig, lambda signum, _f: stop.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = make_node()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        while not stop and not getattr(node, "done", False) and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ParameterError as e:
         print(f"{node_name}: {e}", file=sys.stderr)
         return 2
@@ -260,8 +272,9 @@ def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return getattr(node, "exit_code", 0) or 0
 
 

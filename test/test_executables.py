@@ -1,0 +1,66 @@
+"""Every node executable sits where `ros2 run <pkg> <exe>` looks (install/<pkg>/lib/<pkg>/<exe>) and starts."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import run_experiment  # noqa: E402  (the one place that knows the install layout and its environment)
+
+EXECUTABLES = [
+    ("gen3_sim", "sim_node"),
+    ("usv_motion_player", "player_node"),
+    ("uncertainty_observer", "observer_node"),
+    ("arm_mpc_controller", "mpc_node"),
+    ("arm_mpc_controller", "ik_node"),
+    ("arm_mpc_controller", "dls_node"),
+]
+TOOLS = [("usv_motion_player", "make_bags"), ("usv_motion_player", "import_csv")]
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def env():
+    return run_experiment.workspace_env(domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+
+
+@pytest.mark.parametrize("pkg,exe", EXECUTABLES + TOOLS)
+def test_installed_where_ros2_run_looks(pkg, exe):
+    path = ROOT / "install" / pkg / "lib" / pkg / exe
+    assert path.is_file(), f"{path} missing: ros2 run {pkg} {exe} would not find it"
+    assert os.access(path, os.X_OK)
+
+
+@pytest.mark.parametrize("pkg,exe", EXECUTABLES)
+def test_node_starts_and_stops_on_sigint(pkg, exe, env, tmp_path):
+    """The node comes up (logs no error for 2 s with its default parameters) and exits 0 on Ctrl-C."""
+    path = ROOT / "install" / pkg / "lib" / pkg / exe
+    args = [str(path), "--ros-args"]
+    if exe == "player_node":
+        args += ["-p", f"bag_path:={ROOT / 'bags' / 'inner_bay_ss1'}"]
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        time.sleep(2.5)
+        assert proc.poll() is None, f"{exe} exited early: {proc.stdout.read().decode(errors='replace')[-600:]}"
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = out.decode(errors="replace")
+    assert proc.returncode == 0, f"{exe} exit {proc.returncode}: {text[-600:]}"
+    assert "Traceback" not in text, text[-1200:]
+
+
+@pytest.mark.parametrize("pkg,exe", TOOLS)
+def test_tools_answer_help(pkg, exe, env):
+    path = ROOT / "install" / pkg / "lib" / pkg / exe
+    res = subprocess.run([str(path), "--help"], env=env, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and "usage" in res.stdout.lower()
