@@ -29,6 +29,18 @@ END_EFFECTOR_FRAME = "end_effector_link"
 # and fall back to these.
 ACCELERATION_LIMITS = np.array([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0])
 
+# Reflected rotor inertia ("armature", kg*m^2) of each actuator, added to the diagonal of M(q) by the
+# simulator (gen3_sim.dynamics). Not in the URDF nor in Kinova's public figures; an estimate: a Gen3
+# actuator is a frameless BLDC motor behind a ~100:1 harmonic drive, so a rotor of ~1e-5 kg*m^2 (large)
+# and ~3e-6 kg*m^2 (small) reflects N^2*J_rotor ~ 0.1 and ~0.03 kg*m^2 at the joint. Without it the wrist
+# joints would have link inertias of 1e-4..1e-2 kg*m^2 only, an unrealistically "light" wrist whose
+# velocity servo would be strongly coupled to the other joints. MuJoCo models of geared arms use the same
+# order of magnitude (0.01-0.1).
+ARMATURE = np.array([0.1, 0.1, 0.1, 0.1, 0.03, 0.03, 0.03])
+
+# The home configuration of the workspace: end_effector_link at (0.5, 0, 0.5) m in base_link, R = I.
+Q_HOME = np.array([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973])
+
 
 def urdf_path() -> Path:
     """Where the URDF is: $GEN3_URDF, else the installed share dir, else the source tree."""
@@ -70,6 +82,8 @@ class Gen3Model:
         self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
         self.acceleration_limits = ACCELERATION_LIMITS.copy()
+        self.armature = ARMATURE.copy()
+        self.q_home = Q_HOME.copy()
 
     # -- configuration ---------------------------------------------------------------------------
     def pin_q(self, q: np.ndarray) -> np.ndarray:

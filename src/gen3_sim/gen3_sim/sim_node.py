@@ -1,0 +1,472 @@
+"""sim_node: the Gen3 on the moving USV deck as a ROS 2 node; the clock master in lockstep.
+
+Only ROS here (parameters, topics, timers, bookkeeping of inputs); the physics is gen3_sim.dynamics.
+Protocol: docs/interfaces.md §Lockstep. Nothing blocks in a callback: every input callback and a wall
+"pump" timer call :meth:`SimNode._pump`, which advances as many control ticks as the inputs allow (within a
+wall budget, so the executor keeps serving callbacks).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from . import node_utils as nu
+from .builtin_motion import SinusoidalBaseMotion
+from .dynamics import ArmOnMovingBase, BaseState
+from .model import ARMATURE, Q_HOME, load_gen3_model
+
+NODE_NAME = "sim_node"
+P = nu.Param
+
+
+def _number(v):
+    return None if nu._is_number(v) else "a number"
+
+
+PARAMS: dict[str, nu.Param] = {
+    "mode": P("lockstep", "lockstep: sim waits for each tick's command and base samples (deterministic); "
+              "realtime: a wall timer steps the physics, late commands are counted as deadline misses",
+              nu.one_of("lockstep", "realtime")),
+    "base_motion_source": P("topics", "topics: base motion from /usv/pose,twist,accel; builtin: sinusoids below",
+                            nu.one_of("topics", "builtin")),
+    "lockstep_wait_for_command": P(True, "in lockstep, wait for the command stamped t_k before integrating "
+                                   "(false: free-run without a controller)"),
+    "lockstep_resend_s": P(0.2, "wall seconds without progress before the tick's last joint state and /clock "
+                           "are re-published (a late joiner then answers)", nu.positive),
+    "lockstep_input_timeout_s": P(5.0, "wall seconds to wait for a required input before proceeding without it "
+                                  "(counted)", nu.positive),
+    "initial_joint_positions": P(list(Q_HOME), "q at t = 0 [rad], joint_1..joint_7", nu.each(_number, 7)),
+    "physics_dt": P(0.001, "physics step [s] (the Gen3's 1 kHz joint loop)", nu.positive),
+    "control_period": P(0.01, "t_c [s]: lockstep tick; a multiple of physics_dt", nu.positive),
+    "joint_state_period": P(0.001, "period of /joint_states [s]; a multiple of physics_dt dividing t_c", nu.positive),
+    "T_m": P([0.05] * 7, "nominal servo time constant per joint at q_home [s] (gain law: dynamics.py)",
+             nu.each(nu.positive, 7)),
+    "servo_T_i": P(1.0, "slow pole of the servo's integrator [s] (> T_m); it trims steady disturbances",
+                   nu.positive),
+    "armature": P(list(ARMATURE), "reflected rotor inertia per joint [kg m^2] (model.ARMATURE explains it)",
+                  nu.each(nu.non_negative, 7)),
+    "soft_limit_time": P(0.1, "near a position limit the command is cut to (limit - q)/soft_limit_time [s]",
+                         nu.positive),
+    "gravity_compensation": P(True, "servo adds the upright, still-base gravity torque (as the real arm)"),
+    "command_timeout_s": P(0.1, "sim seconds without a command after which the servo brings joints to rest",
+                           nu.positive),
+    "base_offset_xyz": P([0.0, 0.0, 0.3], "base_link position in usv [m]", nu.each(_number, 3)),
+    "base_offset_rpy": P([0.0, 0.0, 0.0], "base_link roll, pitch, yaw in usv [rad]", nu.each(_number, 3)),
+    "base_stale_s": P(0.2, "sim seconds past the newest base sample after which the base is held still (flagged)",
+                      nu.positive),
+    "builtin_amplitudes": P([0.0, 0.0, 0.05, 0.03, 0.02, 0.0], "builtin motion amplitude of x, y, z [m], "
+                            "roll, pitch, yaw [rad]", nu.each(nu.non_negative, 6)),
+    "builtin_periods": P([8.0, 8.0, 5.0, 6.0, 7.0, 10.0], "builtin motion periods [s]", nu.each(nu.positive, 6)),
+    "builtin_phases": P([0.0] * 6, "builtin motion phases [rad]", nu.each(_number, 6)),
+    "noise_position_std": P(0.0, "joint position measurement noise std [rad]", nu.non_negative),
+    "noise_velocity_std": P(0.0, "joint velocity measurement noise std [rad/s]", nu.non_negative),
+    "noise_seed": P(0, "seed of the measurement noise"),
+    "duration_s": P(0.0, "stop and exit 0 at this sim time [s]; 0 = run forever", nu.non_negative),
+    "diagnostics_period_s": P(1.0, "sim seconds between /diagnostics", nu.positive),
+    "log_throttle_s": P(2.0, "minimum wall seconds between two warnings of the same kind", nu.positive),
+    "pose_topic": P("/usv/pose", "base pose input (PoseStamped, world)"),
+    "twist_topic": P("/usv/twist", "base body velocity input (TwistStamped, usv)"),
+    "accel_topic": P("/usv/accel", "base body acceleration input (AccelStamped, usv)"),
+    "command_topic": P("/arm/joint_velocity_command", "joint velocity command input (JointState name+velocity)"),
+    "joint_states_topic": P("/joint_states", "joint states output"),
+    "ee_pose_topic": P("/arm/end_effector_pose", "true end-effector pose in world output"),
+    "true_time_constants_topic": P("/gen3_sim/true_time_constants", "true T_m output (JointState, frame 'T_m')"),
+    "diagnostics_topic": P("/diagnostics", "diagnostics output"),
+    "clock_topic": P("/clock", "sim clock output"),
+}
+
+
+def _finite(*xs) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+class SimNode(Node):
+    """The sim as a node. ``overrides``: {param: value} (for tests and scripts; YAML/CLI work as usual)."""
+
+    def __init__(self, overrides: dict | None = None, node_name: str = NODE_NAME, shutdown_when_done: bool = False):
+        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        super().__init__(node_name, parameter_overrides=params)
+        self.p = p = nu.declare(self, PARAMS)
+        self.exit_code = 0
+        self.done = False
+        self._shutdown_when_done = shutdown_when_done
+        self.model = load_gen3_model()
+        self.names = list(self.model.joint_names)
+        self.dt_ns = round(p["physics_dt"] * 1e9)
+        self.tc_ns = round(p["control_period"] * 1e9)
+        self.js_ns = round(p["joint_state_period"] * 1e9)
+        self.cmd_timeout_ns = round(p["command_timeout_s"] * 1e9)
+        if self.tc_ns % self.dt_ns or self.tc_ns % self.js_ns or self.js_ns % self.dt_ns:
+            raise nu.ParameterError(
+                f"node '{node_name}': control_period ({p['control_period']}) must be a multiple of "
+                f"joint_state_period ({p['joint_state_period']}), itself a multiple of physics_dt ({p['physics_dt']})")
+        try:
+            self.arm = ArmOnMovingBase(
+                self.model, q0=p["initial_joint_positions"], dt=self.dt_ns * 1e-9,
+                base_offset_xyz=p["base_offset_xyz"], base_offset_rpy=p["base_offset_rpy"], T_m=p["T_m"],
+                T_i=p["servo_T_i"], armature=p["armature"], soft_limit_time=p["soft_limit_time"],
+                gravity_compensation=p["gravity_compensation"], noise_position=p["noise_position_std"],
+                noise_velocity=p["noise_velocity_std"], seed=p["noise_seed"])
+        except ValueError as e:
+            raise nu.ParameterError(f"node '{node_name}': {e}") from None
+        self.builtin = None
+        if p["base_motion_source"] == "builtin":
+            self.builtin = SinusoidalBaseMotion(p["builtin_amplitudes"], p["builtin_periods"], p["builtin_phases"])
+        self.lockstep = p["mode"] == "lockstep"
+        self.t_ns = 0  # sim time of the physics state
+        self.steps = 0
+        # Commands
+        self.cmd_buf: dict[int, np.ndarray] = {}
+        self.cmd = np.zeros(7)
+        self.cmd_time_ns = None  # sim time the current command took effect
+        self.last_cmd_stamp = -1
+        # Base samples (complete pose+twist+accel triples)
+        self.base_t: list[int] = []
+        self.base_s: list[BaseState] = []
+        self.base_partial: dict[int, dict] = {}
+        self.c = {k: 0 for k in (
+            "commands_received", "commands_rejected", "commands_clamped", "commands_late_ignored",
+            "deadline_misses", "lockstep_waits", "lockstep_timeouts", "resends", "base_samples",
+            "base_samples_skipped", "stale_base_steps", "command_timeout_steps", "torque_saturation_steps",
+            "velocity_limit_steps", "position_limit_steps", "hard_stop_steps")}
+        self.stale_base = False
+        self.command_timeout_active = False
+        self._warn_t: dict[str, float] = {}
+        self._next_diag_ns = 0
+        qos = nu.reliable_qos()
+        self.pub_js = self.create_publisher(JointState, p["joint_states_topic"], qos)
+        self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], qos)
+        self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], qos)
+        self.pub_diag = self.create_publisher(nu_diag_type(), p["diagnostics_topic"], qos)
+        self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos)
+        self.create_subscription(JointState, p["command_topic"], self._on_command, qos)
+        if self.builtin is None:
+            self.create_subscription(PoseStamped, p["pose_topic"], lambda m: self._on_base(m, "pose"), qos)
+            self.create_subscription(TwistStamped, p["twist_topic"], lambda m: self._on_base(m, "twist"), qos)
+            self.create_subscription(AccelStamped, p["accel_topic"], lambda m: self._on_base(m, "accel"), qos)
+        self._last_js = None
+        self._publish_tick(initial=True)
+        self._wall_progress = time.monotonic()
+        self._wall_resend = self._wall_progress
+        self._waited = False
+        self._absent = {"cmd": False, "base": False}  # inputs given up on after a lockstep timeout
+        if self.lockstep:
+            self.timer = self.create_timer(0.001, self._pump)
+        else:
+            self.timer = self.create_timer(self.tc_ns * 1e-9, self._realtime_tick)
+
+    # -- warnings ------------------------------------------------------------------------------------
+    def _warn(self, kind: str, text: str):
+        now = time.monotonic()
+        if now - self._warn_t.get(kind, -1e9) >= self.p["log_throttle_s"]:
+            self._warn_t[kind] = now
+            self.get_logger().warning(text)
+
+    # -- inputs --------------------------------------------------------------------------------------
+    def _on_command(self, msg: JointState):
+        try:
+            self._command(msg)
+        except Exception as e:  # never crash on a message
+            self.c["commands_rejected"] += 1
+            self._warn("cmd", f"command rejected: {e}")
+        self._pump()
+
+    def _command(self, msg: JointState):
+        self.c["commands_received"] += 1
+        stamp = nu.stamp_to_ns(msg.header.stamp)
+        names, vel = list(msg.name), list(msg.velocity)
+
+        def reject(why):
+            self.c["commands_rejected"] += 1
+            self._warn("cmd", f"command stamped {stamp * 1e-9:.3f}s rejected: {why}")
+
+        if len(vel) != len(names):
+            return reject(f"{len(names)} names but {len(vel)} velocities")
+        if len(set(names)) != len(names):
+            return reject("duplicate joint names")
+        unknown = [n for n in names if n not in self.names]
+        if unknown:
+            return reject(f"unknown joints {unknown}; expected {self.names}")
+        missing = [n for n in self.names if n not in names]
+        if missing:
+            return reject(f"missing joints {missing}")
+        v = np.array([vel[names.index(n)] for n in self.names], dtype=float)
+        if not np.all(np.isfinite(v)):
+            return reject("NaN or infinite velocity")
+        if stamp < self.last_cmd_stamp:
+            return reject(f"stamp goes backwards (last {self.last_cmd_stamp * 1e-9:.3f}s)")
+        if stamp == self.last_cmd_stamp:
+            return  # duplicate (a resend answered twice): ignore quietly
+        self.last_cmd_stamp = stamp
+        self._absent["cmd"] = False
+        lim = self.arm.vel_lim
+        if np.any(np.abs(v) > lim):
+            self.c["commands_clamped"] += 1
+            self._warn("clamp", "command beyond the joint velocity limits: clamped")
+            v = np.clip(v, -lim, lim)
+        if self.lockstep:
+            if stamp < self.t_ns:
+                self.c["commands_late_ignored"] += 1
+                self._warn("late", f"command stamped {stamp * 1e-9:.3f}s arrived after the sim passed it")
+                return
+            self.cmd_buf[stamp] = v
+        else:
+            if self.t_ns > stamp + self.tc_ns:
+                self.c["deadline_misses"] += 1
+            self.cmd = v
+            self.cmd_time_ns = self.t_ns
+
+    def _on_base(self, msg, kind: str):
+        try:
+            stamp = nu.stamp_to_ns(msg.header.stamp)
+            if kind == "pose":
+                o, q = msg.pose.position, msg.pose.orientation
+                vals = (o.x, o.y, o.z, q.x, q.y, q.z, q.w)
+            else:
+                a = msg.twist if kind == "twist" else msg.accel
+                vals = (a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z)
+            if not _finite(*vals) or (kind == "pose" and sum(x * x for x in vals[3:]) < 1e-12):
+                self.c["base_samples_skipped"] += 1
+                self._warn("base", f"base {kind} sample at {stamp * 1e-9:.3f}s skipped: NaN/inf or zero quaternion")
+                return
+            if self.base_t and stamp <= self.base_t[-1]:
+                self.c["base_samples_skipped"] += 1
+                self._warn("base", f"base {kind} sample at {stamp * 1e-9:.3f}s skipped: stamp not after the newest "
+                           f"({self.base_t[-1] * 1e-9:.3f}s)")
+                return
+            part = self.base_partial.setdefault(stamp, {})
+            part[kind] = vals
+            if len(part) == 3:
+                del self.base_partial[stamp]
+                for s in [s for s in self.base_partial if s < stamp]:  # incomplete older triples: drop
+                    del self.base_partial[s]
+                    self.c["base_samples_skipped"] += 1
+                self._add_base(stamp, part)
+        except Exception as e:  # never crash on a message
+            self.c["base_samples_skipped"] += 1
+            self._warn("base", f"base sample skipped: {e}")
+        self._pump()
+
+    def _add_base(self, stamp, part):
+        x, y, z, qx, qy, qz, qw = part["pose"]
+        nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        qx, qy, qz, qw = qx / nq, qy / nq, qz / nq, qw / nq
+        R = np.array([
+            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+        tw, ac = part["twist"], part["accel"]
+        self.base_t.append(stamp)
+        self.base_s.append(BaseState(p=np.array([x, y, z]), R=R, v_body=np.array(tw[:3]), w_body=np.array(tw[3:]),
+                                     a_body=np.array(ac[:3]), dw_body=np.array(ac[3:])))
+        self.c["base_samples"] += 1
+        self._absent["base"] = False
+        # Keep ~2 s behind the sim: enough to interpolate, bounded memory.
+        cut = bisect.bisect_left(self.base_t, self.t_ns - 2_000_000_000) - 1
+        if cut > 0:
+            del self.base_t[:cut], self.base_s[:cut]
+
+    def base_at(self, t_ns: int) -> BaseState:
+        """Base motion at sim time t: builtin, or interpolated between samples (held still when stale)."""
+        if self.builtin is not None:
+            self.stale_base = False
+            return self.builtin.state(t_ns * 1e-9)
+        if not self.base_t:
+            self.stale_base = True
+            return BaseState()
+        if t_ns > self.base_t[-1] + round(self.p["base_stale_s"] * 1e9):
+            self.stale_base = True
+            return self.base_s[-1].held()
+        self.stale_base = False
+        i = bisect.bisect_right(self.base_t, t_ns)
+        if i == 0:
+            return self.base_s[0]
+        if i == len(self.base_t):
+            return self.base_s[-1]
+        t0, t1 = self.base_t[i - 1], self.base_t[i]
+        a, b = self.base_s[i - 1], self.base_s[i]
+        f = (t_ns - t0) / (t1 - t0)
+        # Rotation: interpolate on SO(3) along the relative rotation's axis (exact for constant rate).
+        R_rel = a.R.T @ b.R
+        ang = math.acos(max(-1.0, min(1.0, (np.trace(R_rel) - 1.0) / 2.0)))
+        if ang < 1e-9:
+            R = a.R
+        else:
+            k = np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0], R_rel[1, 0] - R_rel[0, 1]])
+            k /= 2.0 * math.sin(ang)
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            th = f * ang
+            R = a.R @ (np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K)
+        lerp = lambda u, w: u + f * (w - u)  # noqa: E731
+        return BaseState(p=lerp(a.p, b.p), R=R, v_body=lerp(a.v_body, b.v_body), w_body=lerp(a.w_body, b.w_body),
+                         a_body=lerp(a.a_body, b.a_body), dw_body=lerp(a.dw_body, b.dw_body))
+
+    # -- lockstep ------------------------------------------------------------------------------------
+    def _ready(self) -> tuple[bool, bool]:
+        """(command ready, base ready) for integrating from t_k to t_{k+1}."""
+        cmd_ok = (not self.p["lockstep_wait_for_command"]) or self._absent["cmd"] or (self.t_ns in self.cmd_buf)
+        base_ok = (self.builtin is not None or self._absent["base"]
+                   or (bool(self.base_t) and self.base_t[-1] >= self.t_ns + self.tc_ns))
+        return cmd_ok, base_ok
+
+    def _pump(self):
+        if not self.lockstep or self.done:
+            return
+        budget_end = time.monotonic() + 0.02
+        while not self.done:
+            cmd_ok, base_ok = self._ready()
+            now = time.monotonic()
+            if not (cmd_ok and base_ok):
+                if not self._waited:
+                    self._waited = True
+                    self.c["lockstep_waits"] += 1
+                if now - self._wall_progress >= self.p["lockstep_input_timeout_s"]:
+                    self.c["lockstep_timeouts"] += 1
+                    what = ("command" if not cmd_ok else "") + (" base motion" if not base_ok else "")
+                    # Declared absent until it is heard again: later ticks do not wait the timeout each.
+                    self._absent["cmd"] |= not cmd_ok
+                    self._absent["base"] |= not base_ok
+                    self._warn("timeout", f"lockstep: no {what.strip()} for tick {self.t_ns * 1e-9:.3f}s after "
+                               f"{self.p['lockstep_input_timeout_s']}s wall; proceeding without it")
+                elif now - self._wall_resend >= self.p["lockstep_resend_s"]:
+                    self._wall_resend = now
+                    self.c["resends"] += 1
+                    if self._last_js is not None:
+                        self.pub_js.publish(self._last_js)
+                    self.pub_clock.publish(Clock(clock=nu.ns_to_stamp(self.t_ns)))
+                    return
+                else:
+                    return
+            cmd = self.cmd_buf.pop(self.t_ns, None)
+            for s in [s for s in self.cmd_buf if s < self.t_ns]:
+                del self.cmd_buf[s]
+            if cmd is not None:
+                self.cmd = cmd
+                self.cmd_time_ns = self.t_ns
+            self.advance_tick()
+            self._waited = False
+            self._wall_progress = self._wall_resend = time.monotonic()
+            if time.monotonic() > budget_end:
+                return
+
+    def _realtime_tick(self):
+        if not self.done:
+            self.advance_tick()
+
+    # -- physics and outputs -------------------------------------------------------------------------
+    def advance_tick(self):
+        """Integrate one control period with the current command, publishing the joint states on the way."""
+        n_steps = self.tc_ns // self.dt_ns
+        for _ in range(n_steps):
+            # No command yet, or none for command_timeout_s: the servo brings the joints to rest.
+            timed_out = self.cmd_time_ns is None or self.t_ns - self.cmd_time_ns > self.cmd_timeout_ns
+            v_cmd = np.zeros(7) if timed_out else self.cmd
+            self.command_timeout_active = timed_out
+            base = self.base_at(self.t_ns)
+            info = self.arm.step(v_cmd, base)
+            self.t_ns += self.dt_ns
+            self.steps += 1
+            c = self.c
+            c["command_timeout_steps"] += timed_out
+            c["stale_base_steps"] += self.stale_base
+            c["torque_saturation_steps"] += bool(info.torque_saturated.any())
+            c["velocity_limit_steps"] += bool(info.velocity_clamped.any())
+            c["position_limit_steps"] += bool(info.position_clamped.any())
+            c["hard_stop_steps"] += bool(info.hard_stop.any())
+            if self.t_ns % self.js_ns == 0 and self.t_ns % self.tc_ns != 0:
+                self._publish_js()
+        if self.stale_base:
+            self._warn("stale", f"base motion stale at {self.t_ns * 1e-9:.3f}s: holding the base still")
+        self._publish_tick()
+        d = self.p["duration_s"]
+        if d > 0 and self.t_ns >= round(d * 1e9):
+            self._publish_diag()
+            self.done = True
+            if self._shutdown_when_done:
+                rclpy.try_shutdown(context=self.context)
+
+    def _publish_js(self):
+        q, v = self.arm.measure()
+        m = JointState()
+        m.header.stamp = nu.ns_to_stamp(self.t_ns)
+        m.name = self.names
+        m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.arm.last_tau.tolist()
+        self.pub_js.publish(m)
+        self._last_js = m
+
+    def _publish_tick(self, initial=False):
+        self._publish_js()
+        stamp = nu.ns_to_stamp(self.t_ns)
+        base = self.base_at(self.t_ns)
+        p, R = self.arm.ee_pose_world(base)
+        pose = PoseStamped()
+        pose.header.stamp, pose.header.frame_id = stamp, "world"
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(x) for x in p)
+        qx, qy, qz, qw = _quat(R)
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        self.pub_ee.publish(pose)
+        tm = JointState()
+        tm.header.stamp, tm.header.frame_id = stamp, "T_m"
+        tm.name = self.names
+        tm.position = self.arm.true_time_constants().tolist()
+        self.pub_tm.publish(tm)
+        self.pub_clock.publish(Clock(clock=stamp))
+        if self.t_ns >= self._next_diag_ns:
+            self._publish_diag()
+            self._next_diag_ns = self.t_ns + round(self.p["diagnostics_period_s"] * 1e9)
+
+    def diagnostics_values(self) -> dict:
+        vals = {"sim_time_s": self.t_ns * 1e-9, "steps": self.steps, "mode": self.p["mode"]}
+        vals.update(self.c)
+        vals["stale_base"] = self.stale_base
+        vals["command_timeout_active"] = self.command_timeout_active
+        return vals
+
+    def _publish_diag(self):
+        bad = self.stale_base or self.command_timeout_active or self.c["lockstep_timeouts"] > 0
+        level = nu.WARN if bad else nu.OK
+        msg = "stale base motion" if self.stale_base else ("command timeout: joints brought to rest"
+                                                          if self.command_timeout_active else "running")
+        self.pub_diag.publish(nu.diagnostic_array(self.t_ns, self.get_name(), "gen3_sim", level, msg,
+                                                  self.diagnostics_values()))
+
+
+def nu_diag_type():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    return DiagnosticArray
+
+
+def _quat(R):
+    """Rotation matrix -> unit quaternion (x, y, z, w), numerically robust (Shepperd)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (R[j, i] + R[i, j]) / s
+    q[k] = (R[k, i] + R[i, k]) / s
+    q[3] = (R[k, j] - R[j, k]) / s
+    return tuple(float(x) for x in q)
+
+
+def main(args=None):
+    return nu.run_node(lambda: SimNode(shutdown_when_done=True), NODE_NAME, PARAMS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

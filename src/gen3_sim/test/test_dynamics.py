@@ -1,0 +1,216 @@
+"""Core physics of gen3_sim (no ROS): kinematics, energy, servo, moving-base forces, determinism."""
+import numpy as np
+import pytest
+
+from gen3_sim.builtin_motion import SinusoidalBaseMotion
+from gen3_sim.dynamics import ArmOnMovingBase, BaseState, rpy_matrix
+from gen3_sim.model import load_gen3_model
+
+# Joint table of /work/shared/reference/gen3_7dof_figures.md §2 (origin xyz, rpy), written out independently.
+TABLE = [
+    ((0, 0, 0.15643), (3.1416, 2.7629e-18, -4.9305e-36)),
+    ((0, 0.005375, -0.12838), (1.5708, 2.1343e-17, -1.1102e-16)),
+    ((0, -0.21038, -0.006375), (-1.5708, 1.2326e-32, -2.9122e-16)),
+    ((0, 0.006375, -0.21038), (1.5708, -6.6954e-17, -1.6653e-16)),
+    ((0, -0.20843, -0.006375), (-1.5708, 2.2204e-16, -6.373e-17)),
+    ((0, 0.00017505, -0.10593), (1.5708, 9.2076e-28, -8.2157e-15)),
+    ((0, -0.10593, -0.00017505), (-1.5708, -5.5511e-17, 9.6396e-17)),
+]
+EE = ((0, 0, -0.061525), (3.14159265358979, 0, 0))
+
+
+def _rot(axis, a):
+    c, s = np.cos(a), np.sin(a)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _T(xyz, rpy):
+    T = np.eye(4)
+    T[:3, :3] = _rot("z", rpy[2]) @ _rot("y", rpy[1]) @ _rot("x", rpy[0])
+    T[:3, 3] = xyz
+    return T
+
+
+def reference_fk(q):
+    T = np.eye(4)
+    for (xyz, rpy), qi in zip(TABLE, q):
+        Tj = np.eye(4)
+        Tj[:3, :3] = _rot("z", qi)  # every axis is 0 0 1
+        T = T @ _T(xyz, rpy) @ Tj
+    return T @ _T(*EE)
+
+
+@pytest.mark.parametrize("seed", [None, 1, 2, 3, 4])
+def test_fk_matches_independent_chain(seed):
+    gm = load_gen3_model()
+    q = np.zeros(7) if seed is None else np.random.default_rng(seed).uniform(-2.0, 2.0, 7)
+    p, R = gm.fk(q)
+    T = reference_fk(q)
+    assert np.allclose(p, T[:3, 3], atol=2e-4)
+    assert np.allclose(R, T[:3, :3], atol=2e-4)
+
+
+def test_home_pose_and_world_pose():
+    arm = ArmOnMovingBase()
+    p, R = arm.ee_pose_world(BaseState())
+    assert np.allclose(p, [0.5, 0.0, 0.8], atol=2e-3) and np.allclose(R, np.eye(3), atol=2e-3)
+    # A base raised 1 m and yawed 90 deg carries the end effector with it.
+    base = BaseState(p=np.array([0, 0, 1.0]), R=rpy_matrix([0, 0, np.pi / 2]))
+    p2, _ = arm.ee_pose_world(base)
+    assert np.allclose(p2, [0.0, 0.5, 1.8], atol=2e-3)
+
+
+def _energy_drift(dt):
+    arm = ArmOnMovingBase(servo=False, position_limits=False, dt=dt)
+    arm.v[:] = 0.3
+    E0 = arm.mechanical_energy()
+    drift, kmax = 0.0, 0.0
+    for k in range(int(round(10.0 / dt))):
+        arm.step(np.zeros(7))
+        if k % 20 == 0:
+            drift = max(drift, abs(arm.mechanical_energy() - E0))
+            kmax = max(kmax, 0.5 * arm.v @ arm.mass_matrix(arm.q) @ arm.v)
+    return drift, kmax
+
+
+def test_passive_energy_bounded_and_converges():
+    # The arm falls freely (servo off, no stops) for 10 s: kinetic energy reaches tens of J.
+    d1, kmax = _energy_drift(0.001)
+    d2, _ = _energy_drift(0.002)
+    assert kmax > 10.0  # it really moved
+    assert d1 < 0.05 * kmax  # bounded energy error at the sim's own step
+    assert d1 < d2  # and it shrinks with the step (a consistent integrator)
+
+
+def test_servo_holds_pose_on_still_base():
+    arm = ArmOnMovingBase()
+    q0 = arm.q.copy()
+    for _ in range(1000):
+        arm.step(np.zeros(7))
+    assert np.max(np.abs(arm.q - q0)) < 1e-6 and np.max(np.abs(arm.v)) < 1e-6
+
+
+def _fit_T(t, y):
+    Ts = np.linspace(0.005, 0.2, 3901)
+    err = [np.sum((y - (1 - np.exp(-t / T))) ** 2) for T in Ts]
+    return Ts[int(np.argmin(err))]
+
+
+@pytest.mark.parametrize("q0", [None, [0.3, 0.5, -0.4, 1.9, 0.5, -0.8, 0.2]])
+def test_velocity_step_matches_true_time_constant(q0):
+    for i in range(7):
+        arm = ArmOnMovingBase(q0=q0)
+        for _ in range(200):  # settle the integrators against the pose's own gravity
+            arm.step(np.zeros(7))
+        T_true = arm.true_time_constants()[i]
+        v_d = np.zeros(7)
+        v_d[i] = 0.3
+        t, y = [], []
+        for k in range(250):
+            arm.step(v_d)
+            t.append(arm.dt * (k + 1))
+            y.append(arm.v[i] / 0.3)
+        T_fit = _fit_T(np.array(t), np.array(y))
+        assert abs(T_fit / T_true - 1) < 0.10, (i, T_fit, T_true)
+
+
+def test_true_time_constant_is_nominal_at_home_and_changes_with_pose():
+    arm = ArmOnMovingBase()
+    assert np.allclose(arm.true_time_constants(), 0.05, rtol=1e-9)
+    other = arm.true_time_constants(np.array([0.3, 0.5, -0.4, 1.9, 0.5, -0.8, 0.2]))
+    assert np.max(np.abs(other - 0.05)) > 0.005
+
+
+def test_rolled_base_rotates_gravity():
+    arm = ArmOnMovingBase()
+    gm = arm.gm
+    q = gm.q_home
+    for roll, pitch in [(0.2, 0.0), (0.0, -0.3), (0.1, 0.15)]:
+        R = rpy_matrix([roll, pitch, 0.4])
+        b = arm.bias_torques(q, np.zeros(7), BaseState(p=np.array([1.0, 2.0, 0.0]), R=R))
+        expected = gm.gravity_torque(q, R.T @ np.array([0, 0, -9.81]))  # gravity seen in base_link axes
+        assert np.allclose(b, expected, atol=1e-9)
+        assert not np.allclose(b, gm.gravity_torque(q), atol=1e-3)
+
+
+def test_upward_acceleration_acts_like_stronger_gravity():
+    arm = ArmOnMovingBase()
+    q = arm.gm.q_home
+    b = arm.bias_torques(q, np.zeros(7), BaseState(a_body=np.array([0, 0, 2.0])))
+    assert np.allclose(b, arm.gm.gravity_torque(q, (0, 0, -11.81)), atol=1e-9)
+    # and a forward acceleration like gravity tilted backwards
+    b = arm.bias_torques(q, np.zeros(7), BaseState(a_body=np.array([1.5, 0, 0])))
+    assert np.allclose(b, arm.gm.gravity_torque(q, (-1.5, 0, -9.81)), atol=1e-9)
+
+
+def test_rolling_base_disturbs_but_servo_keeps_joints_near_pose():
+    motion = SinusoidalBaseMotion([0, 0, 0.1, 0.05, 0.05, 0], [5, 5, 4, 6, 7, 10])
+    arm = ArmOnMovingBase()
+    q0 = arm.q.copy()
+    dev = 0.0
+    for k in range(2000):
+        arm.step(np.zeros(7), motion.state(arm.t))
+        dev = max(dev, np.max(np.abs(arm.q - q0)))
+    # A velocity servo does not hold position: the disturbance (rolled gravity, heave) lets joints drift a
+    # little until the integrator catches up; the drift stays small and bounded.
+    assert 1e-4 < dev < 0.15
+
+
+def test_limits_velocity_and_position():
+    arm = ArmOnMovingBase()
+    for _ in range(500):
+        info = arm.step([5.0, 0, 0, 0, 0, 0, 0])
+    assert info.velocity_clamped[0] and abs(arm.v[0]) <= arm.vel_lim[0] + 1e-9
+    # Drive joint_2 at its upper limit for 3 s: it slows down and never crosses it.
+    q0 = load_gen3_model().q_home.copy()
+    q0[1] = 1.8
+    arm = ArmOnMovingBase(q0=q0)
+    qmax = -np.inf
+    for _ in range(3000):
+        info = arm.step([0, 1.0, 0, 0, 0, 0, 0])
+        qmax = max(qmax, arm.q[1])
+    assert qmax <= arm.upper[1] and arm.upper[1] - arm.q[1] < 0.01 and info.position_clamped[1]
+
+
+def test_torque_saturates_at_effort_limit():
+    # A violent heave (about 5 g) asks more than joint_2 can give: the torque is clipped at the limit.
+    arm = ArmOnMovingBase()
+    info = arm.step(np.zeros(7), BaseState(a_body=np.array([0, 0, 50.0])))
+    for _ in range(50):
+        info = arm.step(np.zeros(7), BaseState(a_body=np.array([0, 0, 50.0])))
+    assert info.torque_saturated.any()
+    assert np.all(np.abs(info.tau) <= arm.eff_lim + 1e-9)
+
+
+def test_builtin_motion_is_consistent():
+    m = SinusoidalBaseMotion([0.1, 0.2, 0.3, 0.1, 0.15, 0.2], [3, 4, 5, 6, 7, 8], [0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+    h = 1e-5
+    for t in (0.3, 1.7, 4.2):
+        s, sp, sm = m.state(t), m.state(t + h), m.state(t - h)
+        assert np.allclose(s.R @ s.v_body, (sp.p - sm.p) / (2 * h), atol=1e-6)
+        assert np.allclose(s.R @ s.a_body, (sp.p - 2 * s.p + sm.p) / h**2, atol=1e-3)
+        dR = (sp.R - sm.R) / (2 * h)
+        W = s.R.T @ dR  # = skew(w_body)
+        assert np.allclose([W[2, 1], W[0, 2], W[1, 0]], s.w_body, atol=1e-6)
+        assert np.allclose(s.dw_body, (sp.w_body - sm.w_body) / (2 * h), atol=1e-5)
+
+
+def _run_core(seed):
+    motion = SinusoidalBaseMotion([0.05, 0.0, 0.1, 0.05, 0.03, 0.02], [5, 5, 4, 6, 7, 10])
+    arm = ArmOnMovingBase(noise_position=1e-4, noise_velocity=1e-3, seed=seed)
+    out = []
+    for k in range(300):
+        cmd = 0.2 * np.sin(0.01 * k + np.arange(7))
+        arm.step(cmd, motion.state(arm.t))
+        out.append(np.concatenate(arm.measure()))
+    return np.array(out)
+
+
+def test_core_is_deterministic():
+    a, b = _run_core(3), _run_core(3)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, _run_core(4))  # the seed matters: the noise is really there

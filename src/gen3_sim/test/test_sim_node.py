@@ -1,0 +1,193 @@
+"""sim_node in-process: lockstep protocol, determinism, bad inputs, stale base, command timeout, params."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from gen3_sim import node_utils as nu
+from gen3_sim.sim_node import PARAMS, SimNode, main
+
+pytestmark = pytest.mark.integration
+TC = 10_000_000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Dummy:
+    """A tiny controller: answers each control-tick joint state with a command stamped with it."""
+
+    def __init__(self, names, velocity=lambda k: [0.1] + [0.0] * 6, answer=True):
+        self.node = rclpy.create_node("dummy_ctl")
+        self.pub = self.node.create_publisher(JointState, "/arm/joint_velocity_command", nu.reliable_qos())
+        self.names, self.velocity, self.answer = names, velocity, answer
+        self.js, self.clock, self.ee, self.tm = [], [], [], []
+        self._answered = set()
+        self.node.create_subscription(JointState, "/joint_states", self._on_js, nu.reliable_qos())
+        self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append(nu.stamp_to_ns(m.clock)), nu.reliable_qos())
+        self.node.create_subscription(PoseStamped, "/arm/end_effector_pose", lambda m: self.ee.append(nu.stamp_to_ns(m.header.stamp)), nu.reliable_qos())
+        self.node.create_subscription(JointState, "/gen3_sim/true_time_constants", lambda m: self.tm.append(m), nu.reliable_qos())
+
+    def _on_js(self, m):
+        s = nu.stamp_to_ns(m.header.stamp)
+        self.js.append((s, tuple(m.position), tuple(m.velocity)))
+        if self.answer and s % TC == 0 and s not in self._answered:
+            self._answered.add(s)
+            self.send(s, self.velocity(s // TC))
+
+    def send(self, stamp_ns, velocity, names=None):
+        c = JointState()
+        c.header.stamp = nu.ns_to_stamp(stamp_ns)
+        c.name = list(self.names if names is None else names)
+        c.velocity = [float(v) for v in velocity]
+        self.pub.publish(c)
+
+
+def spin(nodes, until, timeout=20.0):
+    ex = nu.make_executor()
+    for n in nodes:
+        ex.add_node(n)
+    t0 = time.monotonic()
+    try:
+        while not until() and time.monotonic() - t0 < timeout:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        for n in nodes:
+            ex.remove_node(n)
+    return until()
+
+
+def run_lockstep(overrides, seconds=0.3, velocity=lambda k: [0.1 * math.sin(0.1 * k)] + [0.05] * 6):
+    sim = SimNode({"base_motion_source": "builtin", "duration_s": seconds, **overrides})
+    dummy = Dummy(sim.names, velocity)
+    try:
+        end = round(seconds * 1e9)
+        # One executor throughout (an EventsExecutor drops queued events of a node removed from it).
+        assert spin([sim, dummy.node], lambda: sim.done and dummy.js[-1][0] >= end and dummy.clock[-1] >= end)
+        return sim, dummy, np.array([(s,) + p + v for s, p, v in dummy.js]), sim.diagnostics_values()
+    finally:
+        sim.destroy_node()
+        dummy.node.destroy_node()
+
+
+def test_lockstep_stamps_and_outputs():
+    sim, dummy, js, diag = run_lockstep({})
+    stamps = sorted(set(int(s) for s in js[:, 0]))
+    assert stamps == list(range(stamps[0], 300_000_001, 1_000_000))  # every physics step, no gap
+    assert stamps[-1] == 300_000_000
+    clocks = sorted(set(dummy.clock))
+    assert clocks[-5:] == [260_000_000, 270_000_000, 280_000_000, 290_000_000, 300_000_000]
+    assert all(c % TC == 0 for c in dummy.clock) and all(e % TC == 0 for e in dummy.ee)
+    assert dummy.tm[-1].header.frame_id == "T_m" and len(dummy.tm[-1].position) == 7
+    assert 0.005 < min(dummy.tm[-1].position) and max(dummy.tm[-1].position) < 0.2
+    assert diag["steps"] == 300 and diag["lockstep_timeouts"] == 0 and diag["commands_rejected"] == 0
+    assert diag["command_timeout_steps"] == 0  # every tick answered in time
+
+
+def _trajectory(js):
+    # one row per stamp (resends duplicate a stamp with identical content)
+    d = {}
+    for row in js:
+        d.setdefault(int(row[0]), row)
+    return np.array([d[k] for k in sorted(d)])
+
+
+def test_node_lockstep_is_deterministic():
+    ov = {"noise_position_std": 1e-4, "noise_velocity_std": 1e-3, "noise_seed": 7}
+    a = _trajectory(run_lockstep(ov)[2])
+    b = _trajectory(run_lockstep(ov)[2])
+    a, b = a[a[:, 0] > 0], b[b[:, 0] > 0]
+    assert a.shape == b.shape and np.array_equal(a, b)
+
+
+def test_bad_commands_are_rejected_or_clamped_and_node_survives():
+    sim = SimNode({"base_motion_source": "builtin", "lockstep_wait_for_command": True})
+    d = Dummy(sim.names, answer=False)
+    names = sim.names
+    try:
+        spin([sim, d.node], lambda: len(d.js) > 0)
+        d.send(0, [float("nan")] + [0.0] * 6)  # NaN
+        d.send(0, [0.0] * 7, names=names[:6] + ["joint_9"])  # unknown name
+        d.send(0, [0.0] * 6, names=names[:6])  # missing joint
+        d.send(0, [0.0] * 5, names=names)  # wrong length
+        d.send(0, [9.0] + [0.0] * 6)  # beyond the velocity limit: clamped, then used for tick 0
+        spin([sim, d.node], lambda: sim.steps >= 10)
+        d.send(5_000_000, [0.0] * 7)  # accepted (buffered; not a tick the sim will reach)
+        d.send(1_000_000, [0.0] * 7)  # stamp going backwards: rejected
+        spin([sim, d.node], lambda: sim.c["commands_rejected"] >= 5)
+        c = sim.diagnostics_values()
+        assert c["commands_rejected"] == 5 and c["commands_clamped"] == 1
+        assert sim.steps == 10  # tick 0 ran with the clamped command; tick 1 still waits
+        assert abs(sim.arm.v[0]) <= sim.arm.vel_lim[0]
+    finally:
+        sim.destroy_node()
+        d.node.destroy_node()
+
+
+def _base_msgs(stamp_ns, z=0.0, nan=False):
+    st = nu.ns_to_stamp(stamp_ns)
+    p, t, a = PoseStamped(), TwistStamped(), AccelStamped()
+    for m in (p, t, a):
+        m.header.stamp = st
+    p.header.frame_id = "world"
+    p.pose.position.z = float("nan") if nan else z
+    p.pose.orientation.w = 1.0
+    return p, t, a
+
+
+def test_base_topics_bad_samples_stale_hold_and_command_timeout():
+    sim = SimNode({"lockstep_wait_for_command": False, "lockstep_input_timeout_s": 0.5, "command_timeout_s": 0.05,
+                   "base_stale_s": 0.05})
+    player = rclpy.create_node("dummy_player")
+    pubs = [player.create_publisher(T, n, nu.reliable_qos()) for T, n in
+            ((PoseStamped, "/usv/pose"), (TwistStamped, "/usv/twist"), (AccelStamped, "/usv/accel"))]
+    d = Dummy(sim.names, answer=False)
+    try:
+        spin([sim, player, d.node], lambda: sim.count_subscribers("/joint_states") > 0 and
+             pubs[0].get_subscription_count() > 0, timeout=5)
+        for k in range(0, 21):  # base samples every 10 ms up to 0.2 s, heave 1 cm
+            for pub, m in zip(pubs, _base_msgs(k * TC, z=0.01)):
+                pub.publish(m)
+        for pub, m in zip(pubs, _base_msgs(21 * TC, nan=True)):  # NaN pose: skipped
+            pub.publish(m)
+        for pub, m in zip(pubs, _base_msgs(5 * TC)):  # backwards: skipped
+            pub.publish(m)
+        d.send(0, [0.3] + [0.0] * 6)  # one command, then the controller goes silent
+        assert spin([sim, player, d.node], lambda: sim.t_ns >= 300_000_000 and sim.c["lockstep_timeouts"] > 0)
+        c = sim.diagnostics_values()
+        assert c["base_samples"] == 21 and c["base_samples_skipped"] >= 2
+        assert c["stale_base"] and c["stale_base_steps"] > 0  # beyond 0.2 s + 0.05 s: held still
+        assert c["command_timeout_active"] and abs(sim.arm.v[0]) < 0.05  # brought to rest
+        base = sim.base_at(sim.t_ns)
+        assert np.allclose(base.p, [0, 0, 0.01]) and not base.v_body.any() and not base.a_body.any()
+    finally:
+        for n in (sim, player, d.node):
+            n.destroy_node()
+
+
+def test_bad_parameters_file_exits_2(tmp_path, capsys):
+    f = tmp_path / "bad.yaml"
+    f.write_text("sim_node:\n  ros__parameters:\n    physics_dt: -1.0\n")
+    assert main(["sim_node", "--ros-args", "--params-file", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "physics_dt" in err and len(err.strip().splitlines()) == 1
+
+
+def test_config_file_matches_table():
+    import pathlib
+
+    import yaml
+
+    cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "gen3_sim.yaml"
+    values = yaml.safe_load(cfg.read_text())["sim_node"]["ros__parameters"]
+    assert set(values) == set(PARAMS)
+    nu.check_params_file(str(cfg), "sim_node", PARAMS)
