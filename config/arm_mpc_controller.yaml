@@ -2,6 +2,8 @@
 # full descriptions there). Pass with --ros-args --params-file config/arm_mpc_controller.yaml.
 # The three nodes share every key; only the default `controller` differs.
 
+
+
 mpc_node:
   ros__parameters:
     # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
@@ -74,6 +76,10 @@ mpc_node:
     base_offset_xyz: [0.0, 0.0, 0.3]
     # base_link roll-pitch-yaw in the usv frame [rad]
     base_offset_rpy: [0.0, 0.0, 0.0]
+    # Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to (joint_1 ...
+    posture_q: [2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973]
+    # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
+    posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
     ik_gain_pos: 50.0
     # Jacobian-transpose IK gain on the rotation error
@@ -191,6 +197,10 @@ ik_node:
     base_offset_xyz: [0.0, 0.0, 0.3]
     # base_link roll-pitch-yaw in the usv frame [rad]
     base_offset_rpy: [0.0, 0.0, 0.0]
+    # Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to (joint_1 ...
+    posture_q: [2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973]
+    # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
+    posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
     ik_gain_pos: 50.0
     # Jacobian-transpose IK gain on the rotation error
@@ -308,6 +318,10 @@ dls_node:
     base_offset_xyz: [0.0, 0.0, 0.3]
     # base_link roll-pitch-yaw in the usv frame [rad]
     base_offset_rpy: [0.0, 0.0, 0.0]
+    # Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to (joint_1 ...
+    posture_q: [2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973]
+    # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
+    posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
     ik_gain_pos: 50.0
     # Jacobian-transpose IK gain on the rotation error

@@ -98,6 +98,21 @@ class _Baseline:
         u_prev = np.clip(np.asarray(u_prev, dtype=float), -self.u_max, self.u_max)
         return u_prev - np.clip(u_prev, -self.du_max, self.du_max)
 
+    @staticmethod
+    def _null_space(J, u_null, lam: float = 0.0):
+        """(I - J⁺J) u_null, with J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹: a secondary joint motion that leaves the task alone.
+
+        On the 7-DoF arm the 6-D task leaves one self-motion free; without a secondary task the redundancy
+        drifts over a cyclic path (the minimum-norm solution does not return to its start) towards limits.
+        """
+        if u_null is None:
+            return 0.0
+        u_null = np.asarray(u_null, dtype=float).reshape(-1)
+        if u_null.shape != (J.shape[1],) or not np.all(np.isfinite(u_null)):
+            return 0.0
+        Jp = J.T @ np.linalg.solve(J @ J.T + lam * lam * np.eye(6), np.eye(6))
+        return u_null - Jp @ (J @ u_null)
+
     def _check(self, J, e, xdot_ref):
         J = np.asarray(J, dtype=float)
         e = np.asarray(e, dtype=float).reshape(-1)
@@ -125,11 +140,11 @@ class JacobianTransposeIK(_Baseline):
             raise ValueError(f"JacobianTransposeIK: gains must be finite and >= 0, got {gain_pos}, {gain_rot}")
         self.K = np.array([gain_pos] * 3 + [gain_rot] * 3, dtype=float)
 
-    def command(self, J, e, xdot_ref=None, u_prev=None) -> np.ndarray:
+    def command(self, J, e, xdot_ref=None, u_prev=None, u_null=None) -> np.ndarray:
         J, e, _, ok = self._check(J, e, xdot_ref)
         if not ok:
             return self._safe(u_prev)
-        return self._finish(J.T @ (self.K * e), u_prev)
+        return self._finish(J.T @ (self.K * e) + self._null_space(J, u_null), u_prev)
 
 
 class DampedLeastSquaresIK(_Baseline):
@@ -158,7 +173,7 @@ class DampedLeastSquaresIK(_Baseline):
         w = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
         return self.damping * max(0.0, 1.0 - w / self.w0)
 
-    def command(self, J, e, xdot_ref=None, u_prev=None) -> np.ndarray:
+    def command(self, J, e, xdot_ref=None, u_prev=None, u_null=None) -> np.ndarray:
         J, e, xd, ok = self._check(J, e, xdot_ref)
         if not ok:
             return self._safe(u_prev)
@@ -166,4 +181,4 @@ class DampedLeastSquaresIK(_Baseline):
         self.last_lambda = lam
         v = xd + self.K * e
         u = J.T @ np.linalg.solve(J @ J.T + lam * lam * np.eye(6), v)
-        return self._finish(u, u_prev)
+        return self._finish(u + self._null_space(J, u_null, lam), u_prev)

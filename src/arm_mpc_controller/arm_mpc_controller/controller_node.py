@@ -50,6 +50,10 @@ def _list_nonneg(n):
     return each(non_negative, n)
 
 
+def _list_finite(n):
+    return lambda v: None if len(v) == n and all(math.isfinite(x) for x in v) else f"a list of {n} numbers"
+
+
 def _vec3(v):
     return None if len(v) == 3 and all(math.isfinite(x) for x in v) else "a list of 3 numbers"
 
@@ -109,6 +113,11 @@ PARAMS: dict[str, Param] = {
     "base_offset_xyz": Param([0.0, 0.0, 0.3], "base_link position in the usv frame [m] (same as the sim)", _vec3),
     "base_offset_rpy": Param([0.0, 0.0, 0.0], "base_link roll-pitch-yaw in the usv frame [rad]", _vec3),
     # -- baselines ------------------------------------------------------------------------------
+    "posture_q": Param([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973],
+                       "Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to "
+                       "(joint_1 turns with the circle when the yaw follows it) [rad]", _list_finite(7)),
+    "posture_gain": Param(1.0, "Gain of that null-space posture task [1/s]; 0 = none (the redundancy then "
+                          "drifts over the cyclic path)", non_negative),
     "ik_gain_pos": Param(50.0, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative),
     "ik_gain_rot": Param(7.5, "Jacobian-transpose IK gain on the rotation error", non_negative),
     "dls_gain": Param(5.0, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative),
@@ -180,6 +189,7 @@ def config_from_params(v: dict) -> ControllerConfig:
         kind=v["controller"], mpc=mpc, predictor=pred, reference=ref,
         base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
         T_m_nominal=tuple(v["T_m_nominal"]), T_m_min=v["T_m_min"], T_m_max=v["T_m_max"],
+        posture_q=tuple(v["posture_q"]), posture_gain=v["posture_gain"],
         ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
 
 

@@ -39,6 +39,11 @@ class ControllerConfig:
     T_m_nominal: tuple = (NOMINAL_T_M,) * 7
     T_m_min: float = 0.005   # observer estimates outside [T_m_min, T_m_max] are clipped (a bad estimate must
     T_m_max: float = 1.0     # not make the MPC's model absurd)
+    # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
+    # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
+    # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.
+    posture_q: tuple = (2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973)
+    posture_gain: float = 1.0
     ik: dict = field(default_factory=dict)    # keyword arguments of JacobianTransposeIK
     dls: dict = field(default_factory=dict)   # keyword arguments of DampedLeastSquaresIK
 
@@ -48,6 +53,11 @@ class ControllerConfig:
         tm = np.asarray(self.T_m_nominal, dtype=float)
         if tm.shape != (7,) or not np.all(np.isfinite(tm) & (tm > 0)):
             raise ValueError("T_m_nominal must be 7 numbers > 0 (s)")
+        pq = np.asarray(self.posture_q, dtype=float)
+        if pq.shape != (7,) or not np.all(np.isfinite(pq)):
+            raise ValueError("posture_q must be 7 joint angles (rad)")
+        if not (math.isfinite(self.posture_gain) and self.posture_gain >= 0):
+            raise ValueError(f"posture_gain must be >= 0 (1/s), got {self.posture_gain}")
         if not 0 < self.T_m_min < self.T_m_max:
             raise ValueError(f"need 0 < T_m_min < T_m_max, got {self.T_m_min}, {self.T_m_max}")
 
@@ -98,6 +108,9 @@ class Controller:
             else:
                 self.law = DampedLeastSquaresIK(**{**kw, **cfg.dls})
         self._horizon = self.t_c * np.arange(1, self.N_p + 1)
+        self.posture_q = np.asarray(cfg.posture_q, dtype=float)
+        # Joint_1 turns the whole arm about base z; its sign from the model (its axis points down in base_link).
+        self._j1_sign = float(np.sign(self.model.jacobian(self.posture_q)[5, 0]) or 1.0)
         self.u_prev = np.zeros(self.n)
         self.steps = 0
         self.rejected_inputs = 0      # steps refused for non-finite q / qd
@@ -153,6 +166,7 @@ class Controller:
         if not self.has_base():
             raise RuntimeError("Controller.step: no base sample yet (add_base_sample first)")
         p0, R0, J = self.model.fk_jacobian(q)
+        u_posture = self.posture_velocity(t, q)
         now = self.predictor.current(t)
         ref_now, (p_rb, R_rb, v_rb, w_rb) = self._ref_in_base(np.array([t]), now)
         p_ref_w, R_ref_w = ref_now.p[0], ref_now.R[0]
@@ -164,7 +178,7 @@ class Controller:
             tm, src = self._choose_T_m(T_m)
             info["T_m_source"] = src
             x0 = np.concatenate([p0, np.zeros(3)])
-            res = self.mpc.solve(J, x0, qd, tm, X_d, self.u_prev)
+            res = self.mpc.solve(J, x0, qd, tm, X_d, self.u_prev, u_posture)
             u, status = res.u, res.status
             info.update(solve_time_ms=1e3 * res.solve_time_s, total_time_ms=1e3 * res.total_time_s,
                         iterations=res.iterations, active_constraints=res.active_constraints,
@@ -173,7 +187,7 @@ class Controller:
         else:
             e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
-            u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev), dtype=float)
+            u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, u_posture), dtype=float)
             status = "ok"
             info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
@@ -185,6 +199,20 @@ class Controller:
         info["clamps"] = self.clamps
         self.u_prev = u_safe
         return ControlOutput(u_safe, status, p_ref_w, R_ref_w, info)
+
+    def posture_velocity(self, t: float, q: np.ndarray) -> np.ndarray | None:
+        """The secondary task's joint velocity at t (None when posture_gain is 0)."""
+        gain = self.config.posture_gain
+        if gain <= 0:
+            return None
+        ref = self.config.reference
+        q_p = self.posture_q.copy()
+        qd_p = np.zeros(self.n)
+        if ref.yaw_mode == "follow" and ref.period > 0:
+            omega = 2.0 * np.pi / ref.period
+            q_p[0] += self._j1_sign * omega * t
+            qd_p[0] = self._j1_sign * omega
+        return qd_p + gain * (q_p - q)
 
     def _choose_T_m(self, T_m):
         if self.uses_T_m and T_m is not None:

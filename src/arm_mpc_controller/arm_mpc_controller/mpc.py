@@ -263,15 +263,18 @@ class MPC:
         self.last_status = "none"
 
     # -- model -----------------------------------------------------------------------------------
-    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev):
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None):
         """Condensed QP (cost/2 form): P (nz, nz) dense symmetric, q (nz,), l (2nz,), u (2nz,); variable c*n + i."""
-        Px, g, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev)
+        Px, g, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, self._pref(u_pref))
         nz = self._prob.nz
         P = np.zeros((nz, nz))
         P[self._triu_rows, self._triu_cols] = Px
         return P + np.triu(P, 1).T, g, lo, hi
 
-    def _build(self, J, x0, qd0, T_m, X_d, u_prev):
+    def _pref(self, u_pref):
+        return np.zeros(self.n) if u_pref is None else np.asarray(u_pref, dtype=float).reshape(-1)
+
+    def _build(self, J, x0, qd0, T_m, X_d, u_prev, u_pref):
         """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u.
 
         Closed forms per joint (a = exp(-t_c/T_m), k = 1..N_p periods ahead), from integrating eq. (3):
@@ -304,7 +307,7 @@ class MPC:
         gx = (e_x * self._Qx) @ J  # (Np, n)
         gv = (e_v * self._Qv) @ J
         g = np.einsum("ikc,ki->ci", Pd, gx) + np.einsum("ikc,ki->ci", Pv, gv)
-        g += self._Mt1[:, None] * (self._Ru * u_prev)[None, :]
+        g += self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :]
         lo = self._lo.copy()
         hi = self._hi.copy()
         lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
@@ -312,8 +315,12 @@ class MPC:
         return Px, g.reshape(-1), lo, hi
 
     # -- solve -----------------------------------------------------------------------------------
-    def solve(self, J, x0, qd0, T_m, X_d, u_prev) -> MPCResult:
-        """One control period: the command u(0) and the plan. Never raises on bad values (→ fallback)."""
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None) -> MPCResult:
+        """One control period: the command u(0) and the plan. Never raises on bad values (→ fallback).
+
+        ``u_pref`` (7,): the joint velocity the R_u term pulls u towards (default 0). The facade passes a
+        null-space posture velocity, so the arm's self-motion is steered instead of merely damped.
+        """
         t0 = time.perf_counter()
         n, Nc = self.n, self.N_c
         J = np.asarray(J, dtype=float)
@@ -336,7 +343,10 @@ class MPC:
         if bad:
             self.rejected_inputs += 1
             return self._fallback(u_prev, bad, t0)
-        Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev)
+        u_pref = self._pref(u_pref)
+        if u_pref.shape != (n,) or not np.all(np.isfinite(u_pref)):
+            u_pref = np.zeros(n)
+        Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, u_pref)
         try:
             if self._solver is None:
                 solver = osqp.OSQP()
@@ -440,7 +450,7 @@ class NaiveMPC:
         self.u_max, self.du_max = w["u_max"], w["du_max"]
         self.N_p, self.N_c, self.t_c = int(params.N_p), int(params.N_c), float(params.t_c)
 
-    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev):
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None):
         n, Np, Nc, tc = self.n, self.N_p, self.N_c, self.t_c
         a = np.exp(-tc / T_m)
         b = T_m * (1 - a)
@@ -480,7 +490,8 @@ class NaiveMPC:
         P = Phi.T @ (q_w[:, None] * Phi) + np.diag(np.tile(self._R, Nc))
         Ru_big = np.diag(np.tile(self._Ru, Np))
         P += T.T @ Ru_big @ T
-        q = Phi.T @ (q_w * e0) + T.T @ (Ru_big @ U0)
+        U_pref = np.tile(np.zeros(self.n) if u_pref is None else np.asarray(u_pref, dtype=float), Np)
+        q = Phi.T @ (q_w * e0) + T.T @ (Ru_big @ (U0 - U_pref))
         L = np.zeros((n * Nc, n * Nc))
         for r in range(Nc):
             for cc in range(r + 1):
@@ -490,11 +501,11 @@ class NaiveMPC:
         hi = np.concatenate([np.tile(self.du_max, Nc), np.tile(self.u_max, Nc) - np.tile(u_prev, Nc)])
         return P, q, A, lo, hi
 
-    def solve(self, J, x0, qd0, T_m, X_d, u_prev) -> MPCResult:
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None) -> MPCResult:
         t0 = time.perf_counter()
         u_prev = np.clip(np.asarray(u_prev, dtype=float), -self.u_max, self.u_max)
         P, q, A, lo, hi = self.build_qp(np.asarray(J, float), np.asarray(x0, float), np.asarray(qd0, float),
-                                        np.asarray(T_m, float), np.asarray(X_d, float), u_prev)
+                                        np.asarray(T_m, float), np.asarray(X_d, float), u_prev, u_pref)
         solver = osqp.OSQP()
         solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), lo, hi, **_osqp_settings(self.params))
         res = solver.solve(raise_error=False)
