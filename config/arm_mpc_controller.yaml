@@ -4,6 +4,7 @@
 
 
 
+
 mpc_node:
   ros__parameters:
     # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
@@ -110,6 +111,8 @@ mpc_node:
     forward_controller_name: ""
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
+    # The same wait before the first tick is answered (the other nodes may still be starting) [s]
+    lockstep_startup_timeout_s: 60.0
     # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
     joint_state_timeout_s: 0.1
     # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]
@@ -231,6 +234,8 @@ ik_node:
     forward_controller_name: ""
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
+    # The same wait before the first tick is answered (the other nodes may still be starting) [s]
+    lockstep_startup_timeout_s: 60.0
     # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
     joint_state_timeout_s: 0.1
     # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]
@@ -352,6 +357,8 @@ dls_node:
     forward_controller_name: ""
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
+    # The same wait before the first tick is answered (the other nodes may still be starting) [s]
+    lockstep_startup_timeout_s: 60.0
     # Joint states older than this (sim time behind the newest; wall time in realtime) → zero command [s]
     joint_state_timeout_s: 0.1
     # Base motion older than this (sim time of the tick; wall time in realtime) → zero command [s]

@@ -11,6 +11,10 @@ sim_node:
     lockstep_resend_s: 0.2
     # wall seconds to wait for a required input before proceeding without it (counted)
     lockstep_input_timeout_s: 5.0
+    # lockstep: tick 0 waits until /joint_states has this many subscribers (0: start at once; run_experiment sets 3)
+    lockstep_min_subscribers: 0
+    # the same wait for tick 0, before any command was heard (the other nodes may still be starting)
+    lockstep_startup_timeout_s: 60.0
     # q at t = 0 [rad], joint_1..joint_7
     initial_joint_positions: [2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973]
     # physics step [s] (the Gen3's 1 kHz joint loop)

@@ -26,6 +26,8 @@ player_node:
     loop: false
     # stop after this much sim time [s]; 0 = the bag's length (or forever with loop)
     duration_s: 0.0
+    # lockstep: publish nothing until the pose topic has this many subscribers (run_experiment sets 3: sim, controller, recorder)
+    min_subscribers: 0
     # also replay the bag's other topics (serialized, re-stamped)
     passthrough: true
     # output PoseStamped topic (frame world)

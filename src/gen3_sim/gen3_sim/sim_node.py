@@ -44,6 +44,11 @@ PARAMS: dict[str, nu.Param] = {
                            "are re-published (a late joiner then answers)", nu.positive),
     "lockstep_input_timeout_s": P(5.0, "wall seconds to wait for a required input before proceeding without it "
                                   "(counted)", nu.positive),
+    "lockstep_min_subscribers": P(0, "lockstep: tick 0 waits until /joint_states has this many subscribers "
+                                  "(0: start at once)", lambda v: None if isinstance(v, int) and v >= 0
+                                  else "an integer >= 0"),
+    "lockstep_startup_timeout_s": P(60.0, "the same wait for tick 0, before any command was heard (the other "
+                                    "nodes may still be starting)", nu.positive),
     "initial_joint_positions": P(list(Q_HOME), "q at t = 0 [rad], joint_1..joint_7", nu.each(_number, 7)),
     "physics_dt": P(0.001, "physics step [s] (the Gen3's 1 kHz joint loop)", nu.positive),
     "control_period": P(0.01, "t_c [s]: lockstep tick; a multiple of physics_dt", nu.positive),
@@ -92,9 +97,10 @@ def _finite(*xs) -> bool:
 class SimNode(Node):
     """The sim as a node. ``overrides``: {param: value} (for tests and scripts; YAML/CLI work as usual)."""
 
-    def __init__(self, overrides: dict | None = None, node_name: str = NODE_NAME, shutdown_when_done: bool = False):
+    def __init__(self, overrides: dict | None = None, node_name: str = NODE_NAME, shutdown_when_done: bool = False,
+                 context=None):
         params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
-        super().__init__(node_name, parameter_overrides=params)
+        super().__init__(node_name, parameter_overrides=params, context=context)
         self.p = p = nu.declare(self, PARAMS)
         self.exit_code = 0
         self.done = False
@@ -154,13 +160,20 @@ class SimNode(Node):
             self.create_subscription(TwistStamped, p["twist_topic"], lambda m: self._on_base(m, "twist"), qos)
             self.create_subscription(AccelStamped, p["accel_topic"], lambda m: self._on_base(m, "accel"), qos)
         self._last_js = None
-        self._publish_tick(initial=True)
+        # Lockstep start barrier: tick 0 goes out once /joint_states has its expected listeners (observer,
+        # controller, recorder), so nobody misses the start of a run.
+        self._started = not (self.lockstep and p["lockstep_min_subscribers"] > 0)
+        if self._started:
+            self._publish_tick(initial=True)
         self._wall_progress = time.monotonic()
         self._wall_resend = self._wall_progress
         self._waited = False
         self._absent = {"cmd": False, "base": False}  # inputs given up on after a lockstep timeout
         if self.lockstep:
-            self.timer = self.create_timer(0.001, self._pump)
+            # Callbacks drive the pump; the timer only serves re-sends and time-outs, and free-running
+            # (no inputs to wait for), where it is the only driver.
+            free_run = self.builtin is not None and not p["lockstep_wait_for_command"]
+            self.timer = self.create_timer(0.001 if free_run else 0.01, self._pump)
         else:
             self.timer = self.create_timer(self.tc_ns * 1e-9, self._realtime_tick)
 
@@ -321,6 +334,12 @@ class SimNode(Node):
     def _pump(self):
         if not self.lockstep or self.done:
             return
+        if not self._started:
+            if self.pub_js.get_subscription_count() < self.p["lockstep_min_subscribers"]:
+                self._wall_progress = self._wall_resend = time.monotonic()
+                return
+            self._started = True
+            self._publish_tick(initial=True)
         budget_end = time.monotonic() + 0.02
         while not self.done:
             cmd_ok, base_ok = self._ready()
@@ -329,14 +348,18 @@ class SimNode(Node):
                 if not self._waited:
                     self._waited = True
                     self.c["lockstep_waits"] += 1
-                if now - self._wall_progress >= self.p["lockstep_input_timeout_s"]:
+                # Before the first command the other processes may still be importing (seconds on a busy
+                # machine): tick 0 waits the longer start-up timeout, so start-up never changes a result.
+                limit = (self.p["lockstep_startup_timeout_s"] if self.cmd_time_ns is None
+                         else self.p["lockstep_input_timeout_s"])
+                if now - self._wall_progress >= limit:
                     self.c["lockstep_timeouts"] += 1
                     what = ("command" if not cmd_ok else "") + (" base motion" if not base_ok else "")
                     # Declared absent until it is heard again: later ticks do not wait the timeout each.
                     self._absent["cmd"] |= not cmd_ok
                     self._absent["base"] |= not base_ok
                     self._warn("timeout", f"lockstep: no {what.strip()} for tick {self.t_ns * 1e-9:.3f}s after "
-                               f"{self.p['lockstep_input_timeout_s']}s wall; proceeding without it")
+                               f"{limit}s wall; proceeding without it")
                 elif now - self._wall_resend >= self.p["lockstep_resend_s"]:
                     self._wall_resend = now
                     self.c["resends"] += 1

@@ -99,6 +99,7 @@ def _make_class():
             self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
             self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
             self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
+            self.last_msg = None  # the newest T_m message (re-sent with a re-sent tick)
             self.count = dict(joint_states=0, commands=0, rejected_names=0, rejected_nan=0, duplicates=0,
                               time_backwards=0, clock_resets=0, stale_commands=0, buffer_overflows=0,
                               published=0)
@@ -177,6 +178,10 @@ def _make_class():
                 if self.last_js_ns is not None and ns <= self.last_js_ns:
                     if ns == self.last_js_ns:
                         self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
+                        if self.last_msg is not None and stamp_to_ns(self.last_msg.header.stamp) == ns:
+                            # The sim re-sends a tick when someone has not answered; a controller that
+                            # joined late may lack this tick's T_m, so it is re-sent too.
+                            self.pub.publish(self.last_msg)
                         return
                     if self.last_js_ns - ns > self.reset_ns:
                         self.count["clock_resets"] += 1
@@ -239,6 +244,7 @@ def _make_class():
             m.velocity = [float(x) for x in self.obs.kappa1]
             m.effort = [float(x) for x in self.obs.kappa2]
             self.pub.publish(m)
+            self.last_msg = m
             self.count["published"] += 1
             if self.last_diag_ns is None or ns - self.last_diag_ns >= self.diag_ns or ns < self.last_diag_ns:
                 self.last_diag_ns = ns

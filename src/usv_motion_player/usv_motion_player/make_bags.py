@@ -34,11 +34,14 @@ SCENARIOS: dict[str, SeaState] = {
         (WaveSystem(Hs=0.10, Tp=2.2, heading_deg=120.0, gamma=3.3, n_components=160),
          WaveSystem(Hs=0.06, Tp=7.0, heading_deg=100.0, gamma=5.0, n_components=60)),
         DEFAULT_VESSEL),
-    # Sea state 3 ("slight"): a developing wind sea on the bow quarter plus a moderate swell.
+    # Sea state 3 ("slight"): a wind sea on the bow quarter plus a moderate swell. Hs and Tp sit in the lower
+    # half of the SS3 band on purpose: at Hs 0.9 m / Tp 5.5 s this 7 m hull heaves at up to 1 m/s, twice the
+    # Gen3's 0.5 m/s Cartesian limit, and no controller could follow; here the heave rate peaks near 0.76 m/s,
+    # so the arm meets its joint velocity limits "at times" (design notes §6), as in the paper's open sea.
     "open_sea_ss3": SeaState(
         "open_sea_ss3",
-        (WaveSystem(Hs=0.90, Tp=5.5, heading_deg=135.0, gamma=3.3, n_components=160),
-         WaveSystem(Hs=0.30, Tp=9.0, heading_deg=100.0, gamma=5.0, n_components=60)),
+        (WaveSystem(Hs=0.70, Tp=6.5, heading_deg=135.0, gamma=3.3, n_components=160),
+         WaveSystem(Hs=0.25, Tp=10.0, heading_deg=100.0, gamma=5.0, n_components=60)),
         DEFAULT_VESSEL),
 }
 SCENARIO_SEED_OFFSET = {"inner_bay_ss1": 0, "open_sea_ss3": 1000}

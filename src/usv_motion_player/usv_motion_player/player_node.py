@@ -41,6 +41,9 @@ PARAMS = {
     "loop": Param(False, "replay the bag again when it ends (sim time continuous)"),
     "duration_s": Param(0.0, "stop after this much sim time [s]; 0 = the bag's length (or forever with loop)",
                         non_negative),
+    "min_subscribers": Param(0, "lockstep: publish nothing until the pose topic has this many subscribers (a "
+                             "sample published before a node subscribed is lost to it; the sim's re-sent /clock "
+                             "retries)", lambda v: None if isinstance(v, int) and v >= 0 else "an integer >= 0"),
     "passthrough": Param(True, "also replay the bag's other topics (serialized, re-stamped)"),
     "pose_topic": Param("/usv/pose", "output PoseStamped topic (frame world)"),
     "twist_topic": Param("/usv/twist", "output TwistStamped topic (frame usv)"),
@@ -137,6 +140,8 @@ def make_player(context=None, **overrides):
                 return  # a malformed clock message is ignored, never fatal
             if self.clock_ns is not None and ns <= self.clock_ns:
                 return  # duplicate (re-sent tick) or backwards: nothing new to publish
+            if self.clock_ns is None and self.pub_pose.get_subscription_count() < self.p["min_subscribers"]:
+                return  # not everyone is listening yet; the sim re-sends this tick
             self.clock_ns = ns
             self._publish_until(ns + int(round(self.p["lookahead_s"] * 1e9)))
 

@@ -6,6 +6,7 @@ when discovery sees it. Log times are sim time (the newest /clock), so the recor
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from rclpy.node import Node
@@ -37,6 +38,9 @@ class Recorder(Node):
         self.mcap_path = self._writer.mcap_path
         self.sim_time_ns = 0
         self.messages = 0
+        # Wall time and sim time of the first /clock past 0: the run proper starts there (after start-up).
+        self.first_tick_wall: float | None = None
+        self.first_tick_sim_ns = 0
         self._subs = {}
         from rosgraph_msgs.msg import Clock
 
@@ -65,6 +69,8 @@ class Recorder(Node):
                 from rclpy.serialization import deserialize_message
 
                 self.sim_time_ns = max(self.sim_time_ns, stamp_to_ns(deserialize_message(data, self._clock_type).clock))
+                if self.first_tick_wall is None and self.sim_time_ns > 0:
+                    self.first_tick_wall, self.first_tick_sim_ns = time.monotonic(), self.sim_time_ns
             self._writer.write(topic, self.sim_time_ns, data)
             self.messages += 1
 
