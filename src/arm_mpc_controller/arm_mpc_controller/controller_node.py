@@ -140,6 +140,8 @@ PARAMS: dict[str, Param] = {
     # -- timing ---------------------------------------------------------------------------------
     "lockstep_input_timeout_s": Param(2.0, "Wall time a tick waits for T_m / base before going on without it [s]",
                                       positive),
+    "lockstep_startup_timeout_s": Param(60.0, "The same wait before the first tick is answered (the other nodes "
+                                        "may still be starting) [s]", positive),
     "joint_state_timeout_s": Param(0.1, "Joint states older than this (sim time behind the newest; wall time in "
                                    "realtime) → zero command [s]", positive),
     "base_timeout_s": Param(0.2, "Base motion older than this (sim time of the tick; wall time in realtime) → "
@@ -435,14 +437,16 @@ class ControllerNode(Node):
         now = self._wall()
         if self._wait_k != k:
             self._wait_k, self._wait_since = k, now
-        timed_out = now - self._wait_since >= self._timeout_wall
+        # Until the first tick is answered the other nodes may still be starting: wait the start-up timeout.
+        limit = self.p["lockstep_startup_timeout_s"] if self._last_tick_ns < 0 else self._timeout_wall
+        timed_out = now - self._wait_since >= limit
         base_ok = (not self.controller.needs_base) or (self._pose_max_ns >= k and self._twist_max_ns >= k)
         if not base_ok and not timed_out:
             return False
         if not base_ok:
             self.counts["base_wait_timeouts"] += 1
         if self.controller.uses_T_m and k not in self._tm:
-            alive = (self._tm_wall is not None and now - self._tm_wall < self._timeout_wall)
+            alive = (self._tm_wall is not None and now - self._tm_wall < limit)
             if self._tm_wall is None and not self._observer_absent and not timed_out:
                 return False  # never heard yet: give it one timeout to appear
             if alive and not timed_out:

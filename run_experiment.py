@@ -1,0 +1,464 @@
+#!/usr/bin/env python3
+"""The experiment: the paper's comparison (Section III) through the real ROS 2 nodes.
+
+For each scenario (bag) and controller it starts player, gen3_sim, observer and controller — as separate processes
+from their installed executables (default) or as nodes of this process under one executor (--in-process) — each
+run in a ROS domain of its own, with parameters from config/*.yaml; records the run's topics into an mcap; then
+computes every figure from the recording (arm_mpc_controller.evaluation) and writes summary.json, summary.md,
+fig3_attitude.png and fig4_position.png.
+
+This file is wiring only: options, processes, progress. Physics, control and metrics live in the packages.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+INSTALL = ROOT / "install"
+CONFIG = ROOT / "config"
+SCENARIOS = {"inner_bay": ROOT / "bags" / "inner_bay_ss1", "open_sea": ROOT / "bags" / "open_sea_ss3"}
+CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "oracle"]
+ALL_CONTROLLERS = ["ik", "dls", "mpc"]  # `--controller all`: the paper's pair and the strong baseline
+# controller kind -> (package executable, node name). mpc_fixed_tm and oracle are the MPC node with another law.
+CONTROLLER_EXE = {"ik": "ik_node", "dls": "dls_node", "mpc": "mpc_node", "mpc_fixed_tm": "mpc_node", "oracle": "mpc_node"}
+NODES = {  # role -> (package, executable, node name, config file)
+    "player": ("usv_motion_player", "player_node", "player_node", "usv_motion_player.yaml"),
+    "sim": ("gen3_sim", "sim_node", "sim_node", "gen3_sim.yaml"),
+    "observer": ("uncertainty_observer", "observer_node", "observer_node", "uncertainty_observer.yaml"),
+}
+
+
+class ExperimentError(RuntimeError):
+    """A problem the user can act on: printed as one line, exit code 1."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Workspace
+# --------------------------------------------------------------------------------------------------
+
+
+def workspace_env(domain_id: int | None = None) -> dict[str, str]:
+    """The environment of `source install/setup.bash`, computed (so no shell is needed), plus DDS isolation."""
+    if not INSTALL.is_dir():
+        raise ExperimentError(f"{INSTALL} does not exist: run `make setup` first")
+    env = dict(os.environ)
+    pkgs = sorted(p for p in INSTALL.iterdir() if (p / "share" / p.name / "package.xml").is_file())
+    py = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(p / "lib" / py / "site-packages") for p in pkgs] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+    )
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(
+        [str(p) for p in pkgs] + ([env["AMENT_PREFIX_PATH"]] if env.get("AMENT_PREFIX_PATH") else [])
+    )
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def use_workspace_in_this_process() -> None:
+    """Import the installed packages here (for --in-process and for the evaluation)."""
+    env = workspace_env()
+    for p in reversed(env["PYTHONPATH"].split(os.pathsep)):
+        if p and p not in sys.path:
+            sys.path.insert(0, p)
+    os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
+
+
+def executable(package: str, exe: str) -> Path:
+    path = INSTALL / package / "lib" / package / exe
+    if not path.is_file():
+        raise ExperimentError(f"{path} not found: run `make setup` to build the workspace")
+    return path
+
+
+# --------------------------------------------------------------------------------------------------
+# One run
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Run:
+    scenario: str
+    bag: Path
+    controller: str
+    duration_s: float
+    mode: str
+    out_dir: Path
+    domain_id: int
+    base_topic: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.scenario}_{self.controller}"
+
+    @property
+    def controller_node(self) -> str:
+        return CONTROLLER_EXE[self.controller]
+
+
+def run_overrides(run: Run) -> dict:
+    """Per-run parameters on top of config/*.yaml: the bag, the duration, the mode and the control law."""
+    # The sim, the controller and the recorder subscribe to the base motion: the player starts when all three listen.
+    player = {"bag_path": str(run.bag), "mode": run.mode, "duration_s": run.duration_s + 1.0, "min_subscribers": 3}
+    if run.base_topic:
+        player["base_topic"] = run.base_topic
+    controller = {"controller": run.controller, "mode": run.mode}
+    if run.controller == "oracle":
+        controller["oracle_bag_path"] = str(run.bag)
+        if run.base_topic:
+            controller["oracle_base_topic"] = run.base_topic
+    return {
+        "player_node": {"ros__parameters": player},
+        "sim_node": {"ros__parameters": {"mode": run.mode, "duration_s": run.duration_s,
+                                         "base_motion_source": "topics",
+                                         # observer, controller and recorder listen before tick 0 goes out
+                                         "lockstep_min_subscribers": 3}},
+        "observer_node": {"ros__parameters": {}},
+        run.controller_node: {"ros__parameters": controller},
+    }
+
+
+def params_args(run: Run, config_file: str) -> list[str]:
+    import yaml
+
+    overrides = run.out_dir / "run_params.yaml"
+    overrides.write_text(yaml.safe_dump(run_overrides(run), sort_keys=True))
+    return ["--ros-args", "--params-file", str(CONFIG / config_file), "--params-file", str(overrides)]
+
+
+def _die_with_parent():
+    """Children get SIGTERM if this script dies, even by SIGKILL (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+class ProcessGroup:
+    """The run's node processes; never outlive the script (terminate on exit, PDEATHSIG on a hard kill)."""
+
+    def __init__(self):
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+
+    def start(self, role: str, cmd: list[str], env: dict, log: Path) -> None:
+        self.logs[role] = log
+        fh = open(log, "wb")
+        self.procs[role] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+        fh.close()
+
+    def dead(self) -> list[tuple[str, int]]:
+        return [(r, p.returncode) for r, p in self.procs.items() if p.poll() is not None]
+
+    def last_line(self, role: str) -> str:
+        try:
+            lines = [ln for ln in self.logs[role].read_text(errors="replace").splitlines() if ln.strip()]
+            return lines[-1].strip() if lines else "(no output)"
+        except OSError:
+            return "(no log)"
+
+    def stop(self, timeout: float = 5.0) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout
+        for p in self.procs.values():
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def progress_line(run: Run, sim_t: float, wall: float) -> str:
+    rtf = sim_t / wall if wall > 0 else 0.0
+    return f"  [{run.name}] sim {sim_t:6.1f} / {run.duration_s:.0f} s   wall {wall:6.1f} s   RTF {rtf:4.2f}"
+
+
+def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
+    """Start the graph, record it until the simulator reaches the run's duration, stop everything."""
+    import rclpy
+    from usv_motion_player.recorder import Recorder
+
+    run.out_dir.mkdir(parents=True, exist_ok=True)
+    bag_out = run.out_dir / "recording"
+    context = rclpy.Context()
+    ros_args = params_args(run, "arm_mpc_controller.yaml")
+    if in_process:
+        args = ["run_experiment", "--ros-args"]
+        for _role, (_pkg, _exe, _node, cfg) in NODES.items():
+            args += ["--params-file", str(CONFIG / cfg)]
+        args += ros_args[1:]
+    else:
+        args = None
+    rclpy.init(args=args, context=context, domain_id=run.domain_id)
+    group = ProcessGroup()
+    nodes = []
+    fault = None
+    wall0 = time.monotonic()
+    recorder = None
+    try:
+        executor = make_executor_for(context)
+        recorder = Recorder(bag_out, context=context)
+        executor.add_node(recorder)
+        if in_process:
+            nodes = make_in_process_nodes(run, context)
+            for n in nodes:
+                executor.add_node(n)
+        else:
+            env = workspace_env(run.domain_id)
+            # Everyone but the clock master first; the sim (which starts the run) once the recorder hears them
+            # all, so the recording holds every message from tick 0 on.
+            for role in ("observer", "player"):
+                pkg, exe, _node, cfg = NODES[role]
+                group.start(role, [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / f"{role}.log")
+            group.start("controller", [str(executable("arm_mpc_controller", run.controller_node)), *ros_args], env,
+                        run.out_dir / "controller.log")
+            fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
+            if fault is None:
+                pkg, exe, _node, cfg = NODES["sim"]
+                group.start("sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log")
+        last_print = 0.0
+        sim_done = fault is not None
+        while not sim_done:
+            executor.spin_once(timeout_sec=0.05)
+            wall = time.monotonic() - wall0
+            if in_process:
+                sim_done = any(getattr(n, "finished", False) for n in nodes)
+            else:
+                for role, code in group.dead():
+                    if role == "sim" and code == 0:
+                        sim_done = True
+                    else:
+                        fault = f"node '{role}' died (exit {code}): {group.last_line(role)}"
+                if fault:
+                    break
+            if recorder.sim_time >= run.duration_s:
+                sim_done = sim_done or in_process
+            if not quiet and wall - last_print >= 2.0:
+                print(progress_line(run, recorder.sim_time, wall), flush=True)
+                last_print = wall
+            if wall > 60.0 + 20.0 * run.duration_s:
+                fault = f"no progress: sim time {recorder.sim_time:.2f} s after {wall:.0f} s of wall time"
+                break
+        t_stop = time.monotonic()
+        wall = t_stop - wall0
+        sim_t = recorder.sim_time
+        # Real-time factor of the run proper: from the first tick past 0 (process start-up excluded) to the end.
+        rtf = None
+        if recorder.first_tick_wall is not None and t_stop > recorder.first_tick_wall:
+            rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_stop - recorder.first_tick_wall)
+        t_end = time.monotonic() + 0.5  # let the last messages of the run reach the recorder
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        group.stop()
+        if recorder is not None:
+            recorder.close()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+    if not quiet:
+        print(progress_line(run, sim_t, wall), flush=True)
+    return {"fault": fault, "wall_s": wall, "sim_s": sim_t, "rtf": rtf, "recording": str(recorder.mcap_path)}
+
+
+STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command"]
+STARTUP_TIMEOUT_S = 90.0
+
+
+def wait_for_publishers(executor, recorder, group: "ProcessGroup", topics, timeout_s: float) -> str | None:
+    """Spin until the recorder has matched a publisher on each topic; a fault text if a node dies or time runs out."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        for role, code in group.dead():
+            return f"node '{role}' died during start-up (exit {code}): {group.last_line(role)}"
+        missing = [t for t in topics if recorder.count_publishers(t) == 0]
+        if not missing:
+            return None
+    return f"start-up: no publisher on {', '.join(missing)} after {timeout_s:.0f} s"
+
+
+def make_executor_for(context):
+    try:
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor(context=context)
+    except ImportError:  # pragma: no cover
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+
+
+def make_in_process_nodes(run: Run, context) -> list:
+    """The four nodes of the graph as objects of this process (their parameters come from the context's args)."""
+    from arm_mpc_controller.controller_node import ControllerNode
+    from gen3_sim.sim_node import SimNode
+    from uncertainty_observer.observer_node import ObserverNode
+    from usv_motion_player.player_node import make_player
+
+    return [
+        SimNode(context=context),
+        make_player(context=context),
+        ObserverNode(context=context),
+        ControllerNode(run.controller_node, context=context),
+    ]
+
+
+# --------------------------------------------------------------------------------------------------
+# Main
+# --------------------------------------------------------------------------------------------------
+
+
+def parse_args(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--scenario", choices=[*SCENARIOS, "all"], help="a bundled bag (default: all)")
+    src.add_argument("--bag", type=Path, help="a rosbag2 directory or .mcap file of your own")
+    ap.add_argument("--base-topic", default="", help="the base-motion topic, when its type alone does not decide")
+    ap.add_argument("--controller", choices=[*CONTROLLERS, "all"], default="all",
+                    help="control law (all = ik, dls, mpc)")
+    ap.add_argument("--duration", type=float, default=60.0, help="sim seconds per run (default 60)")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "experiment", help="output directory")
+    ap.add_argument("--in-process", action="store_true", help="all nodes in this process under one executor")
+    ap.add_argument("--warmup", type=float, default=5.0, help="sim seconds left out of the metrics (default 5)")
+    ap.add_argument("--domain-base", type=int, default=None, help="first ROS domain id (default from the PID)")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = ap.parse_args(argv)
+    if args.duration <= 0:
+        ap.error(f"--duration must be > 0 seconds, got {args.duration}")
+    if args.warmup < 0 or args.warmup >= args.duration:
+        ap.error(f"--warmup must be in [0, duration), got {args.warmup}")
+    return args
+
+
+def plan_runs(args) -> list[Run]:
+    from usv_motion_player.bag_io import BagError
+    from usv_motion_player.base_motion import load_base_motion
+
+    if args.bag is not None:
+        scenarios = {args.bag.stem if args.bag.suffix == ".mcap" else args.bag.name: args.bag}
+    else:
+        sel = args.scenario or "all"
+        scenarios = SCENARIOS if sel == "all" else {sel: SCENARIOS[sel]}
+    for name, path in scenarios.items():
+        try:  # fail before starting any node: the bag must open and hold a usable base-motion topic
+            load_base_motion(path, base_topic=args.base_topic or None)
+        except BagError as e:
+            raise ExperimentError(str(e)) from None
+    controllers = ALL_CONTROLLERS if args.controller == "all" else [args.controller]
+    base = args.domain_base if args.domain_base is not None else 100 + os.getpid() % 60
+    runs = []
+    for s, path in scenarios.items():
+        for c in controllers:
+            runs.append(Run(s, Path(path).resolve(), c, args.duration, args.mode, args.out / f"{s}_{c}",
+                            (base + len(runs)) % 232 + 1, args.base_topic))
+    return runs
+
+
+def evaluate(run: Run, result: dict, warmup: float) -> dict:
+    from arm_mpc_controller.evaluation.metrics import last_diag, read_recording, summarise, solve_times_ms
+
+    rec = read_recording(result["recording"])
+    m = summarise(rec, warmup)
+    solve = solve_times_ms(rec)
+    row = {
+        "scenario": run.scenario,
+        "controller": run.controller,
+        "duration_s": run.duration_s,
+        **{k: m[k] for k in ("mean_position_error_cm", "rms_position_error_cm", "max_position_error_cm",
+                             "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg")},
+        "mpc_solve_ms_p50": solve[0] if run.controller in ("mpc", "mpc_fixed_tm", "oracle") else None,
+        "mpc_solve_ms_p99": solve[1] if run.controller in ("mpc", "mpc_fixed_tm", "oracle") else None,
+        "deadline_misses": int(last_diag(rec, "sim_node", "deadline_misses") or 0),
+        "time_constant_error_pct": m["time_constant_error_pct"],
+        "prediction_nrmse": last_diag(rec, run.controller_node, "prediction_nrmse"),
+        "wall_s": result["wall_s"],
+        "realtime_factor": result["rtf"],
+        "mode": run.mode,
+        "warmup_s": warmup,
+        "ticks_evaluated": m["ticks_evaluated"],
+        "command_clamps": last_diag(rec, run.controller_node, "command_clamps"),
+        "fault": result["fault"],
+        "recording": result["recording"],
+    }
+    return row
+
+
+def _terminate(signum, _frame):
+    # SIGTERM unwinds like Ctrl-C, so every run's `finally` stops its child processes.
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if argv is None:  # as a script (not when a test calls main() in its own process)
+        signal.signal(signal.SIGTERM, _terminate)
+    try:
+        use_workspace_in_this_process()
+        runs = plan_runs(args)
+        args.out.mkdir(parents=True, exist_ok=True)
+        rows, recs, faults = [], {}, []
+        for run in runs:
+            print(f"run {run.name}: {run.controller} on {run.bag.name}, {run.duration_s:.0f} s, {run.mode}, "
+                  f"{'in-process' if args.in_process else 'processes'}, ROS domain {run.domain_id}", flush=True)
+            result = execute_run(run, args.in_process, args.quiet)
+            if result["fault"]:
+                faults.append(f"{run.name}: {result['fault']} (recording kept: {result['recording']})")
+            try:
+                rows.append(evaluate(run, result, args.warmup))
+                from arm_mpc_controller.evaluation.metrics import read_recording
+
+                recs[(run.scenario, run.controller)] = read_recording(result["recording"])
+            except ValueError as e:
+                faults.append(f"{run.name}: {e}")
+        write_outputs(args, rows, recs)
+    except ExperimentError as e:
+        print(f"run_experiment: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("run_experiment: interrupted; child processes stopped", file=sys.stderr)
+        return 130
+    if faults:
+        for f in faults:
+            print(f"run_experiment: FAULT {f}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _json_safe(row: dict) -> dict:
+    """NaN and inf are not JSON: a figure that does not exist (IK has no prediction) is null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+
+
+def write_outputs(args, rows: list[dict], recs: dict) -> None:
+    from arm_mpc_controller.evaluation.plots import plot_attitude, plot_position
+    from arm_mpc_controller.evaluation.report import summary_markdown
+
+    command = "python run_experiment.py " + " ".join(sys.argv[1:])
+    (args.out / "summary.json").write_text(json.dumps([_json_safe(r) for r in rows], indent=2, allow_nan=False) + "\n")
+    (args.out / "summary.md").write_text(summary_markdown(rows, command))
+    if recs:
+        plot_attitude(recs, args.out / "fig3_attitude.png")
+        plot_position(recs, args.out / "fig4_position.png")
+    print(f"outputs in {args.out}: summary.json, summary.md, fig3_attitude.png, fig4_position.png, "
+          f"one recording per run (<run>/recording/)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

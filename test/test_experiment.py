@@ -1,0 +1,122 @@
+"""run_experiment.py end to end: the whole graph in-process and as processes, determinism, bad input, clean-up."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import run_experiment  # noqa: E402
+
+pytestmark = pytest.mark.integration
+SCRIPT = [sys.executable, str(ROOT / "run_experiment.py")]
+KEYS = ["scenario", "controller", "duration_s", "mean_position_error_cm", "rms_position_error_cm",
+        "max_position_error_cm", "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg",
+        "mpc_solve_ms_p50", "mpc_solve_ms_p99", "deadline_misses", "time_constant_error_pct", "prediction_nrmse",
+        "wall_s", "realtime_factor"]
+# Figures that depend on the wall clock, not on the simulation.
+WALL_KEYS = {"wall_s", "realtime_factor", "mpc_solve_ms_p50", "mpc_solve_ms_p99", "recording"}
+
+
+def _domain():
+    return int(os.environ["ROS_DOMAIN_ID"])
+
+
+def _children_of_workspace() -> list[str]:
+    """Command lines of running processes started from this workspace's install tree."""
+    found = []
+    needle = str(ROOT / "install")
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = (Path("/proc") / pid / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if needle in cmd and "run_experiment" not in cmd:
+            found.append(f"{pid}: {cmd[:160]}")
+    return found
+
+
+def _run_in_process(tmp_path, controller, duration="3", scenario="open_sea", name="a"):
+    out = tmp_path / name
+    code = run_experiment.main(["--scenario", scenario, "--controller", controller, "--duration", duration,
+                                "--warmup", "1", "--in-process", "--quiet", "--out", str(out),
+                                "--domain-base", str(_domain())])
+    assert code == 0
+    return json.loads((out / "summary.json").read_text()), out
+
+
+def test_in_process_graph_tracks_the_reference(tmp_path):
+    rows, out = _run_in_process(tmp_path, "mpc")
+    (row,) = rows
+    assert set(KEYS) <= set(row)
+    assert row["scenario"] == "open_sea" and row["controller"] == "mpc"
+    # A few seconds of open sea: the arm must be holding the plate, not merely running.
+    assert row["mean_position_error_cm"] < 5.0
+    assert row["mean_attitude_error_deg"] < 2.0
+    assert row["mpc_solve_ms_p50"] is not None and row["mpc_solve_ms_p50"] > 0
+    for f in ("summary.md", "fig3_attitude.png", "fig4_position.png"):
+        assert (out / f).is_file()
+    assert list((out / "open_sea_mpc" / "recording").glob("*.mcap"))
+
+
+def test_lockstep_runs_are_deterministic(tmp_path):
+    a, _ = _run_in_process(tmp_path, "dls", duration="2", name="a")
+    b, _ = _run_in_process(tmp_path, "dls", duration="2", name="b")
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS} for r in rows]  # noqa: E731
+    assert strip(a) == strip(b)
+
+
+def test_multi_process_run_and_nothing_left_behind(tmp_path):
+    out = tmp_path / "mp"
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "ik", "--duration", "2",
+                          "--warmup", "0.5", "--out", str(out), "--domain-base", str(_domain())],
+                         capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+    (row,) = json.loads((out / "summary.json").read_text())
+    assert row["controller"] == "ik" and row["realtime_factor"] > 0
+    assert _children_of_workspace() == []
+
+
+def test_interrupted_run_leaves_no_process(tmp_path):
+    proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", "mpc", "--duration", "600",
+                             "--out", str(tmp_path / "int"), "--domain-base", str(_domain())],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(_children_of_workspace()) < 4:
+            time.sleep(0.2)
+        assert len(_children_of_workspace()) >= 4, "the graph did not start"
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    time.sleep(0.5)
+    assert _children_of_workspace() == []
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--bag", "/nonexistent/bag"], "/nonexistent/bag"),
+    (["--bag", str(ROOT / "README.md")], "README.md"),
+])
+def test_bad_bag_gives_one_line_and_non_zero_exit(argv, needle, tmp_path):
+    res = subprocess.run([*SCRIPT, *argv, "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 1
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_bad_option_is_refused(tmp_path):
+    res = subprocess.run([*SCRIPT, "--duration", "-3", "--out", str(tmp_path)], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2 and "--duration" in res.stderr and "Traceback" not in res.stderr
