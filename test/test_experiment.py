@@ -20,15 +20,15 @@ KEYS = ["scenario", "controller", "duration_s", "mean_position_error_cm", "rms_p
         "mpc_solve_ms_p50", "mpc_solve_ms_p99", "deadline_misses", "time_constant_error_pct", "prediction_nrmse",
         "wall_s", "realtime_factor"]
 # Figures that depend on the wall clock, not on the simulation.
-WALL_KEYS = {"wall_s", "realtime_factor", "mpc_solve_ms_p50", "mpc_solve_ms_p99", "recording"}
+WALL_KEYS = {"wall_s", "realtime_factor", "cpu_s_per_sim_s", "mpc_solve_ms_p50", "mpc_solve_ms_p99", "recording"}
 
 
 def _domain():
     return int(os.environ["ROS_DOMAIN_ID"])
 
 
-def _children_of_workspace() -> list[str]:
-    """Command lines of running processes started from this workspace's install tree."""
+def _children_of_workspace(domain: int) -> list[str]:
+    """Running node processes of this workspace in ROS domain `domain` (other runs on the machine are not ours)."""
     found = []
     needle = str(ROOT / "install")
     for pid in os.listdir("/proc"):
@@ -36,9 +36,10 @@ def _children_of_workspace() -> list[str]:
             continue
         try:
             cmd = (Path("/proc") / pid / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            env = (Path("/proc") / pid / "environ").read_bytes().split(b"\0")
         except OSError:
             continue
-        if needle in cmd and "run_experiment" not in cmd:
+        if needle in cmd and "run_experiment" not in cmd and f"ROS_DOMAIN_ID={domain}".encode() in env:
             found.append(f"{pid}: {cmd[:160]}")
     return found
 
@@ -81,7 +82,7 @@ def test_multi_process_run_and_nothing_left_behind(tmp_path):
     assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
     (row,) = json.loads((out / "summary.json").read_text())
     assert row["controller"] == "ik" and row["realtime_factor"] > 0
-    assert _children_of_workspace() == []
+    assert _children_of_workspace(_domain() % 232 + 1) == []  # the run's domain: --domain-base + 0
 
 
 def test_interrupted_run_leaves_no_process(tmp_path):
@@ -90,9 +91,10 @@ def test_interrupted_run_leaves_no_process(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and len(_children_of_workspace()) < 4:
+        domain = _domain() % 232 + 1
+        while time.monotonic() < deadline and len(_children_of_workspace(domain)) < 4:
             time.sleep(0.2)
-        assert len(_children_of_workspace()) >= 4, "the graph did not start"
+        assert len(_children_of_workspace(domain)) >= 4, "the graph did not start"
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=30)
@@ -101,7 +103,7 @@ def test_interrupted_run_leaves_no_process(tmp_path):
             proc.kill()
     assert proc.returncode != 0
     time.sleep(0.5)
-    assert _children_of_workspace() == []
+    assert _children_of_workspace(domain) == []
 
 
 @pytest.mark.parametrize("argv,needle", [
