@@ -16,7 +16,8 @@ from usv_motion_player.waves import (GRAVITY, ImuNoise, Vessel, heave_pitch_rao,
                                      quat_to_matrix)
 
 ROOT = Path(__file__).resolve().parents[3]
-NBP = Path("/work/shared/data/vessel_motion/nbp1406_seapath/NBP1406_seap_attitude.csv")
+# shared/ sits beside the repository (here and in CI).
+NBP = ROOT.parent / "shared" / "data" / "vessel_motion" / "nbp1406_seapath" / "NBP1406_seap_attitude.csv"
 
 
 def test_jonswap_integrates_to_hs():

@@ -238,7 +238,7 @@ derivatives from a smoothing spline, resampled to --rate). The real Seapath reco
 with the GPS antenna altitude in the raw NMEA):
 
     .venv/bin/python -m usv_motion_player.import_csv \\
-        /work/shared/data/vessel_motion/nbp1406_seapath/NBP1406_seap_attitude.csv --out /tmp/nbp1406 \\
+        ../shared/data/vessel_motion/nbp1406_seapath/NBP1406_seap_attitude.csv --out /tmp/nbp1406 \\
         --time-col unix_time_s --roll-col roll_deg --pitch-col pitch_deg --yaw-col heading_deg \\
         --heave-col heave_m --angles deg --roll-positive port_up --pitch-positive bow_up \\
         --heave-positive down --heading-positive clockwise --rate 100
