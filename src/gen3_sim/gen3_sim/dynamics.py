@@ -113,6 +113,14 @@ class StepInfo:
     hard_stop: np.ndarray  # bool per joint: physics stopped the joint on its limit
 
 
+def _cross(a, b) -> np.ndarray:
+    """a × b of two 3-vectors: the same products and differences as np.cross (so bit-identical results), at a
+    tenth of its cost (np.cross spends ~20 us per call on axis handling; the sim makes five per physics step)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _skew(w):
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
@@ -162,6 +170,7 @@ class ArmOnMovingBase:
         self.dt = float(dt)
         self.r_off = np.asarray(base_offset_xyz, dtype=float).reshape(3)
         self.R_off = rpy_matrix(base_offset_rpy)
+        self._R_off_identity = bool(np.array_equal(self.R_off, np.eye(3)))
         self.armature = np.asarray(self.gm.armature if armature is None else armature, dtype=float).reshape(self.n)
         self.lower, self.upper = self.gm.lower, self.gm.upper
         self.vel_lim = self.gm.velocity_limits
@@ -190,6 +199,13 @@ class ArmOnMovingBase:
         self.rng = np.random.default_rng(seed)
         self.z = np.zeros(self.n)  # servo integrators [N m]
         self.last_tau = np.zeros(self.n)
+        # Loop invariants of step(), formed in the same order as its expressions (so the results do not change).
+        self._Kp_beta = self.Kp * self.beta
+        self._dt_Kp = self.dt * self.Kp
+        self._dt_Ki = self.dt * self.Ki
+        self._diag = np.diag_indices(self.n)
+        self._zeros = np.zeros(self.n)
+        self._no_flags = np.zeros(self.n, dtype=bool)
 
     # -- base kinematics -------------------------------------------------------------------------
     def base_link_motion(self, base: BaseState):
@@ -200,17 +216,25 @@ class ArmOnMovingBase:
         r, Ro = self.r_off, self.R_off
         w, dw = base.w_body, base.dw_body
         p_b = base.p + base.R @ r
-        R_b = base.R @ Ro
-        w_l = Ro.T @ w
-        v_l = Ro.T @ (base.v_body + np.cross(w, r))
-        a_cls = Ro.T @ (base.a_body + np.cross(dw, r) + np.cross(w, np.cross(w, r)))
-        a6 = np.concatenate([a_cls - np.cross(w_l, v_l), Ro.T @ dw])
+        if self._R_off_identity:  # the default mounting: Ro.T @ x == x (only a -0.0 could change sign)
+            R_b = base.R.copy()
+            w_l = w
+            v_l = base.v_body + _cross(w, r)
+            a_cls = base.a_body + _cross(dw, r) + _cross(w, _cross(w, r))
+            dw_l = dw
+        else:
+            R_b = base.R @ Ro
+            w_l = Ro.T @ w
+            v_l = Ro.T @ (base.v_body + _cross(w, r))
+            a_cls = Ro.T @ (base.a_body + _cross(dw, r) + _cross(w, _cross(w, r)))
+            dw_l = Ro.T @ dw
+        a6 = np.concatenate([a_cls - _cross(w_l, v_l), dw_l])
         return p_b, R_b, np.concatenate([v_l, w_l]), a6
 
-    def _q_full(self, q, p_b, R_b):
+    def _q_full(self, q, p_b, R_b, q_pin=None):
         quat = pin.Quaternion(R_b)
         quat.normalize()
-        return np.concatenate([p_b, quat.coeffs(), self.gm.pin_q(q)])
+        return np.concatenate([p_b, quat.coeffs(), self.gm.pin_q(q) if q_pin is None else q_pin])
 
     # -- dynamics terms --------------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
@@ -262,30 +286,47 @@ class ArmOnMovingBase:
         """Advance one physics step dt with the commanded joint velocities (7) and the base motion at t."""
         base = BaseState() if base is None else base
         dt, n = self.dt, self.n
-        M = self.mass_matrix(self.q)
-        b = self.bias_torques(self.q, self.v, base)
+        # One Pinocchio configuration for the three passes (crba, rnea, gravity): the sim's hot path.
+        q_pin = self.gm.pin_q(self.q)
+        M = pin.crba(self.gm.model, self.fixd, q_pin).copy()
+        lower = np.tril_indices(n, -1)
+        M[lower] = M.T[lower]  # crba fills the upper triangle; the same values as mass_matrix()'s triu sum
+        M[self._diag] += self.armature
+        p_b, R_b, v6, a6 = self.base_link_motion(base)
+        qf = self._q_full(self.q, p_b, R_b, q_pin)
+        b = pin.rnea(self.ff, self.ffd, qf, np.concatenate([v6, self.v]), np.concatenate([a6, self._zeros]))[6:].copy()
         if self.servo:
             v_ref, vel_c, pos_c = self.clamp_command(v_cmd)
-            g = self.gravity_compensation_torque(self.q) if self.gravity_compensation else np.zeros(n)
-            free = np.ones(n, dtype=bool)  # joints whose torque is not saturated: servo damping implicit
-            tau_fixed = np.zeros(n)
-            for _ in range(n + 1):
-                Kp = np.where(free, self.Kp, 0.0)
-                rhs = M @ self.v + dt * (np.where(free, self.Kp * self.beta * v_ref + self.z + g, tau_fixed) - b)
-                v_new = np.linalg.solve(M + dt * np.diag(Kp), rhs)
-                tau = np.where(free, self.Kp * (self.beta * v_ref - v_new) + self.z + g, tau_fixed)
-                over = free & (np.abs(tau) > self.eff_lim)
-                if not over.any():
-                    break
-                tau_fixed = np.where(over, np.clip(tau, -self.eff_lim, self.eff_lim), tau_fixed)
-                free &= ~over
+            g = (pin.computeGeneralizedGravity(self.gm.model, self.fixd, q_pin).copy() if self.gravity_compensation
+                 else np.zeros(n))
+            Mv = M @ self.v
+            # First pass, every joint free (the usual case): the where()s of the general pass below reduce to this.
+            servo_free = self._Kp_beta * v_ref + self.z + g
+            A = M.copy()
+            A[self._diag] += self._dt_Kp
+            v_new = np.linalg.solve(A, Mv + dt * (servo_free - b))
+            tau = self.Kp * (self.beta * v_ref - v_new) + self.z + g
+            over = np.abs(tau) > self.eff_lim
+            free = ~over
+            if over.any():
+                tau_fixed = np.where(over, np.clip(tau, -self.eff_lim, self.eff_lim), 0.0)
+                for _ in range(n):
+                    Kp = np.where(free, self.Kp, 0.0)
+                    rhs = Mv + dt * (np.where(free, servo_free, tau_fixed) - b)
+                    v_new = np.linalg.solve(M + dt * np.diag(Kp), rhs)
+                    tau = np.where(free, self.Kp * (self.beta * v_ref - v_new) + self.z + g, tau_fixed)
+                    over = free & (np.abs(tau) > self.eff_lim)
+                    if not over.any():
+                        break
+                    tau_fixed = np.where(over, np.clip(tau, -self.eff_lim, self.eff_lim), tau_fixed)
+                    free &= ~over
             sat = ~free
             # Conditional integration: a saturated joint's integrator holds (anti-windup).
-            self.z = np.where(sat, self.z, self.z + dt * self.Ki * (v_ref - v_new))
+            self.z = np.where(sat, self.z, self.z + self._dt_Ki * (v_ref - v_new))
         else:
             tau = np.zeros(n)
             v_ref = np.zeros(n)
-            vel_c = pos_c = sat = np.zeros(n, dtype=bool)
+            vel_c = pos_c = sat = self._no_flags.copy()
             v_new = self.v + dt * np.linalg.solve(M, -b)
         q_new = self.q + dt * v_new
         # Hard stop on the position limits (inelastic).

@@ -6,6 +6,7 @@ parameter error, a stamp or a status reads the same everywhere. Pure helpers (no
 from __future__ import annotations
 
 import math
+import re
 import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -136,7 +137,7 @@ def params_files_from_args(args: Sequence[str]) -> list[str]:
     return files
 
 
-def check_params_file(path: str, node_name: str, spec: dict[str, Param]) -> None:
+def check_params_file(path: str, node_name: str, spec: dict[str, Param]) -> dict[str, Any]:
     """Validate the section of a `node_name: ros__parameters:` YAML file that applies to this node.
 
     rclpy silently ignores unknown keys and converts nothing; this turns every mistake into one line
@@ -151,6 +152,7 @@ def check_params_file(path: str, node_name: str, spec: dict[str, Param]) -> None
         raise ParameterError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
     if not isinstance(doc, dict):
         raise ParameterError(f"{path}: expected a mapping of node names to 'ros__parameters'")
+    checked: dict[str, Any] = {}
     for key in ("/**", node_name, "/" + node_name):
         section = doc.get(key)
         if section is None:
@@ -160,7 +162,29 @@ def check_params_file(path: str, node_name: str, spec: dict[str, Param]) -> None
         values = section["ros__parameters"]
         if key == "/**":  # shared section: only the keys this node knows apply to it
             values = {k: v for k, v in values.items() if k in spec}
-        validate(spec, values, f"{path} [{key}]")
+        checked.update(validate(spec, values, f"{path} [{key}]"))
+    return checked
+
+
+def check_params_files(paths: Sequence[str], node_name: str, spec: dict[str, Param],
+                       check_values: Callable[[dict], Any] | None = None) -> None:
+    """Every file as `check_params_file`, then ``check_values`` (which raises ValueError naming a parameter
+    '...') on the merged values (defaults, then the files in order), so that a rule between keys (N_c <= N_p)
+    is also reported at start-up with the file that set the key."""
+    merged = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in spec.items()}
+    origin: dict[str, str] = {}
+    for path in paths:
+        values = check_params_file(path, node_name, spec)
+        merged.update(values)
+        origin.update({k: path for k in values})
+    if check_values is None or not paths:
+        return
+    try:
+        check_values(merged)
+    except ValueError as e:
+        m = re.search(r"parameter '(\w+)'", str(e))
+        where = origin.get(m.group(1)) if m else None
+        raise ParameterError(f"{where or paths[-1]} [{node_name}]: {e}") from None
 
 
 def declare(node, spec: dict[str, Param]) -> dict[str, Any]:
@@ -230,7 +254,8 @@ def _fmt(v) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param], args=None) -> int:
+def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param], args=None,
+             check_values: Callable[[dict], Any] | None = None) -> int:
     """The `main` of every node: init, check parameter files, spin under the EventsExecutor, clean exit.
 
     Bad parameters end in one line on stderr and exit code 2; SIGINT and SIGTERM end quietly with 0; a node
@@ -249,8 +274,7 @@ def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param
 
     args = sys.argv if args is None else args
     try:
-        for path in params_files_from_args(args):
-            check_params_file(path, node_name, spec)
+        check_params_files(params_files_from_args(args), node_name, spec, check_values)
     except ParameterError as e:
         print(f"{node_name}: {e}", file=sys.stderr)
         return 2

@@ -7,6 +7,7 @@ wall budget, so the executor keeps serving callbacks).
 """
 from __future__ import annotations
 
+import array
 import bisect
 import math
 import time
@@ -139,6 +140,7 @@ class SimNode(Node):
         self.base_t: list[int] = []
         self.base_s: list[BaseState] = []
         self.base_partial: dict[int, dict] = {}
+        self._slerp_key, self._slerp = None, None  # base_at's rotation axis of the current pair of samples
         self.c = {k: 0 for k in (
             "commands_received", "commands_rejected", "commands_clamped", "commands_late_ignored",
             "deadline_misses", "lockstep_waits", "lockstep_timeouts", "resends", "base_samples",
@@ -160,6 +162,15 @@ class SimNode(Node):
             self.create_subscription(TwistStamped, p["twist_topic"], lambda m: self._on_base(m, "twist"), qos)
             self.create_subscription(AccelStamped, p["accel_topic"], lambda m: self._on_base(m, "accel"), qos)
         self._last_js = None
+        # Output messages, built once and refilled each step/tick (see _publish_js).
+        self._js_msg = JointState()
+        self._js_msg.name = self.names
+        self._ee_msg = PoseStamped()
+        self._ee_msg.header.frame_id = "world"
+        self._tm_msg = JointState()
+        self._tm_msg.header.frame_id = "T_m"
+        self._tm_msg.name = self.names
+        self._clock_msg = Clock()
         # Lockstep start barrier: tick 0 goes out once /joint_states has its expected listeners (observer,
         # controller, recorder), so nobody misses the start of a run.
         self._started = not (self.lockstep and p["lockstep_min_subscribers"] > 0)
@@ -309,16 +320,23 @@ class SimNode(Node):
         a, b = self.base_s[i - 1], self.base_s[i]
         f = (t_ns - t0) / (t1 - t0)
         # Rotation: interpolate on SO(3) along the relative rotation's axis (exact for constant rate).
-        R_rel = a.R.T @ b.R
-        ang = math.acos(max(-1.0, min(1.0, (np.trace(R_rel) - 1.0) / 2.0)))
-        if ang < 1e-9:
+        # The axis depends on the pair of samples only: computed once per pair, not once per physics step.
+        if self._slerp_key != (t0, t1):
+            R_rel = a.R.T @ b.R
+            ang = math.acos(max(-1.0, min(1.0, (np.trace(R_rel) - 1.0) / 2.0)))
+            K = KK = None
+            if ang >= 1e-9:
+                k = np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0], R_rel[1, 0] - R_rel[0, 1]])
+                k /= 2.0 * math.sin(ang)
+                K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+                KK = K @ K
+            self._slerp_key, self._slerp = (t0, t1), (ang, K, KK)
+        ang, K, KK = self._slerp
+        if K is None:
             R = a.R
         else:
-            k = np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0], R_rel[1, 0] - R_rel[0, 1]])
-            k /= 2.0 * math.sin(ang)
-            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
             th = f * ang
-            R = a.R @ (np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K)
+            R = a.R @ (_EYE3 + math.sin(th) * K + (1 - math.cos(th)) * KK)
         lerp = lambda u, w: u + f * (w - u)  # noqa: E731
         return BaseState(p=lerp(a.p, b.p), R=R, v_body=lerp(a.v_body, b.v_body), w_body=lerp(a.w_body, b.w_body),
                          a_body=lerp(a.a_body, b.a_body), dw_body=lerp(a.dw_body, b.dw_body))
@@ -418,32 +436,35 @@ class SimNode(Node):
                 rclpy.try_shutdown(context=self.context)
 
     def _publish_js(self):
+        # One message object, refilled: publish() serializes at once, and building a JointState and checking its
+        # lists element by element cost more than the physics step; array('d') is taken as is (no checks).
         q, v = self.arm.measure()
-        m = JointState()
-        m.header.stamp = nu.ns_to_stamp(self.t_ns)
-        m.name = self.names
-        m.position, m.velocity, m.effort = q.tolist(), v.tolist(), self.arm.last_tau.tolist()
+        m = self._js_msg
+        st = m.header.stamp
+        st.sec, st.nanosec = divmod(self.t_ns, 1_000_000_000)
+        m.position, m.velocity = array.array("d", q.tobytes()), array.array("d", v.tobytes())
+        m.effort = array.array("d", self.arm.last_tau.tobytes())
         self.pub_js.publish(m)
-        self._last_js = m
+        self._last_js = m  # the resend publishes the newest state: this object, as last filled
 
     def _publish_tick(self, initial=False):
         self._publish_js()
         stamp = nu.ns_to_stamp(self.t_ns)
         base = self.base_at(self.t_ns)
         p, R = self.arm.ee_pose_world(base)
-        pose = PoseStamped()
-        pose.header.stamp, pose.header.frame_id = stamp, "world"
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(x) for x in p)
+        pose = self._ee_msg
+        pose.header.stamp = stamp
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.tolist()
         qx, qy, qz, qw = _quat(R)
         o = pose.pose.orientation
         o.x, o.y, o.z, o.w = qx, qy, qz, qw
         self.pub_ee.publish(pose)
-        tm = JointState()
-        tm.header.stamp, tm.header.frame_id = stamp, "T_m"
-        tm.name = self.names
-        tm.position = self.arm.true_time_constants().tolist()
+        tm = self._tm_msg
+        tm.header.stamp = stamp
+        tm.position = array.array("d", self.arm.true_time_constants().tobytes())
         self.pub_tm.publish(tm)
-        self.pub_clock.publish(Clock(clock=stamp))
+        self._clock_msg.clock = stamp
+        self.pub_clock.publish(self._clock_msg)
         if self.t_ns >= self._next_diag_ns:
             self._publish_diag()
             self._next_diag_ns = self.t_ns + round(self.p["diagnostics_period_s"] * 1e9)
@@ -462,6 +483,9 @@ class SimNode(Node):
                                                           if self.command_timeout_active else "running")
         self.pub_diag.publish(nu.diagnostic_array(self.t_ns, self.get_name(), "gen3_sim", level, msg,
                                                   self.diagnostics_values()))
+
+
+_EYE3 = np.eye(3)
 
 
 def nu_diag_type():

@@ -214,3 +214,32 @@ def test_core_is_deterministic():
     a, b = _run_core(3), _run_core(3)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, _run_core(4))  # the seed matters: the noise is really there
+
+
+@pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.0), (0.2, -0.3, 0.7)])
+def test_step_is_the_documented_scheme_from_the_public_terms(rpy):
+    """step() (one Pinocchio configuration, no np.cross) equals the module doc's integration written out with
+    mass_matrix, bias_torques (an independent np.cross formulation of the base motion) and the compensation."""
+    arm = ArmOnMovingBase(base_offset_rpy=rpy)
+    motion = SinusoidalBaseMotion([0.1, 0.2, 0.3, 0.15, 0.13, 0.1], [5, 5, 4, 6, 7, 10])
+    Ro, r = rpy_matrix(rpy), arm.r_off
+    for i in range(300):
+        base = motion.state(i * 1e-3)
+        cmd = 0.3 * np.sin(np.arange(7) + 0.01 * i)
+        q, v, z = arm.q.copy(), arm.v.copy(), arm.z.copy()
+        # Base link motion with numpy's own cross product (LOCAL frame, docs/interfaces.md).
+        w, dw = base.w_body, base.dw_body
+        w_l, v_l = Ro.T @ w, Ro.T @ (base.v_body + np.cross(w, r))
+        a_cls = Ro.T @ (base.a_body + np.cross(dw, r) + np.cross(w, np.cross(w, r)))
+        a6 = np.concatenate([a_cls - np.cross(w_l, v_l), Ro.T @ dw])
+        np.testing.assert_allclose(arm.base_link_motion(base)[3], a6, rtol=1e-13, atol=1e-13)
+        M, b = arm.mass_matrix(q), arm.bias_torques(q, v, base)
+        g = arm.gravity_compensation_torque(q)
+        v_ref = arm.clamp_command(cmd)[0]
+        dt = arm.dt
+        v_new = np.linalg.solve(M + dt * np.diag(arm.Kp), M @ v + dt * (arm.Kp * arm.beta * v_ref + z + g - b))
+        info = arm.step(cmd, base)
+        assert not info.torque_saturated.any()
+        np.testing.assert_allclose(arm.v, v_new, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(arm.q, q + dt * v_new, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(arm.z, z + dt * arm.Ki * (v_ref - v_new), rtol=1e-10, atol=1e-12)

@@ -154,6 +154,10 @@ def test_base_topics_bad_samples_stale_hold_and_command_timeout():
     try:
         spin([sim, player, d.node], lambda: sim.count_subscribers("/joint_states") > 0 and
              pubs[0].get_subscription_count() > 0, timeout=5)
+        # One command, then the controller goes silent. Sent before the base samples: the sim free-runs as they
+        # arrive, so a command sent after them could reach it after tick 0 (then ignored as late).
+        d.send(0, [0.3] + [0.0] * 6)
+        spin([sim, player, d.node], lambda: 0 in sim.cmd_buf, timeout=5)
         for k in range(0, 21):  # base samples every 10 ms up to 0.2 s, heave 1 cm
             for pub, m in zip(pubs, _base_msgs(k * TC, z=0.01)):
                 pub.publish(m)
@@ -161,7 +165,6 @@ def test_base_topics_bad_samples_stale_hold_and_command_timeout():
             pub.publish(m)
         for pub, m in zip(pubs, _base_msgs(5 * TC)):  # backwards: skipped
             pub.publish(m)
-        d.send(0, [0.3] + [0.0] * 6)  # one command, then the controller goes silent
         assert spin([sim, player, d.node], lambda: sim.t_ns >= 300_000_000 and sim.c["lockstep_timeouts"] > 0)
         c = sim.diagnostics_values()
         assert c["base_samples"] == 21 and c["base_samples_skipped"] >= 2
