@@ -16,11 +16,14 @@ observer_node:
     T_min: 0.01  # lower bound of T_m [s]
     T_max: 0.5  # upper bound of T_m [s]
     T_m_nominal: 0.05  # start value of T_m [s]
-    excitation_threshold: 0.005  # min |q̇_0 - q̇_d| [rad/s] for a period to update T_m (else held)
+    excitation_threshold: 0.005  # min |q̇_0 - q̇_d| [rad/s] of a period (within-period fit) and min sqrt of the forgotten sum of command steps squared (tick fit) for T_m to update (else held)
     settle_samples: 1  # samples after a tick left out of the T_m fit
     theta_rate: 4.0  # random-walk intensity of 1/T_m [1/s per sqrt(s)]: tracking speed
     c_rate: 1.0  # random-walk intensity of the non-decaying acceleration c [rad/s^2 per sqrt(s)]
     kappa2_noise: 1.0  # effective std of κ2 about the model [rad/s^2]
+    jump_fit_samples: 9  # samples each side of a control tick in the tick-jump fit of T_m (2 .. samples per period - 1)
+    fit_window_s: 0.3  # forgetting time constant of the tick-jump fit and of the within-period fit's residual level [s]
+    decouple_with_model: true  # decouple the joints in both T_m fits with M(q) of the shared Gen3 model (q from /joint_states); false = the paper's independent per-joint estimate
     T_m_filter_s: 0.0  # low-pass time constant of the published T_m [s] (0 = none)
     gap_reset_s: 0.05  # a gap between joint states longer than this resets the observer [s]
     command_timeout_s: 0.05  # sim time a joint state waits for its command before the last one is held (period flagged stale) [s]

@@ -135,3 +135,84 @@ def test_bad_params_are_refused():
         TimeConstantObserver(ObserverParams(T_min=0.2, T_max=0.1))
     with pytest.raises(ValueError, match="L must be"):
         TimeConstantObserver(ObserverParams(L=(1.0, 2.0)))
+
+
+# -- the decoupled estimate (inertia callable) ------------------------------------------------------------------
+# Two joints on one strongly coupled inertia, each driven by a P velocity servo τ_i = k_i (u_i − q̇_i):
+# M q̈ = K (u − q̇). Each joint's time constant (as gen3_sim defines it) is T_i = M_ii / k_i. The response of
+# joint i to its own command step starts at [M⁻¹K]_ii = k_i (M⁻¹)_ii, i.e. 1/(M_ii (M⁻¹)_ii) = 55 % of T_i here,
+# so an independent per-joint estimate is biased fast; with M(q) the observer decouples the joints.
+M2 = np.array([[1.0, 0.6], [0.6, 0.8]])
+T2 = np.array([0.04, 0.06])
+
+
+def coupled_run(inertia, seed, duration=6.0, noise=1e-3):
+    from scipy.linalg import expm
+
+    K = np.diag(np.diag(M2) / T2)
+    Phi = expm(-np.linalg.solve(M2, K) * DT)  # exact discretisation of q̈ = M⁻¹K (u − q̇), u held
+    rng = np.random.default_rng(seed)
+    obs = TimeConstantObserver(ObserverParams(n=2, L=(520.0, 520.0)), inertia=inertia)
+    v, u, est = np.zeros(2), np.zeros(2), []
+    q = np.zeros(2)
+    for j in range(int(round(duration / DT)) + 1):
+        t = j * DT
+        if j > 0:
+            q = q + DT * v  # (positions only feed M(q), constant here)
+            v = u + Phi @ (v - u)
+        obs.update(t, v + noise * rng.standard_normal(2), u, q=q)
+        if j % 10 == 0:
+            if t >= 1.0:
+                est.append(obs.T_m.copy())
+            u = np.clip(u + 0.05 * rng.standard_normal(2), -0.5, 0.5)
+    return np.median(np.abs(np.array(est) / T2 - 1.0), axis=0), obs
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_decoupling_with_the_inertia_removes_the_coupling_bias(seed):
+    calls = []
+
+    def inertia(q):
+        calls.append(np.array(q))
+        return M2
+
+    err_indep, _ = coupled_run(None, seed)
+    err_dec, obs = coupled_run(inertia, seed)
+    assert np.all(err_indep > 0.15), err_indep  # the independent estimate is biased (fast)
+    assert np.all(err_dec < 0.10), err_dec
+    assert np.all(err_dec < 0.3 * err_indep), (err_dec, err_indep)
+    assert len(calls) >= 590  # M(q) is evaluated once per control tick, at the measured q
+    assert obs.counters.ticks_fitted > 500
+
+
+def test_tick_fit_alone_is_exact_on_a_noise_free_coupled_arm_and_ignores_a_smooth_disturbance():
+    """Fit b (the kink at the ticks) sees only the command steps: a large drifting acceleration does not bias it."""
+    from scipy.linalg import expm
+
+    K = np.diag(np.diag(M2) / T2)
+    A = np.linalg.solve(M2, K)
+    Phi = expm(-A * DT)
+    obs = TimeConstantObserver(ObserverParams(n=2, L=(520.0, 520.0)), inertia=lambda q: M2)
+    rng = np.random.default_rng(0)
+    v, u = np.zeros(2), np.zeros(2)
+    for j in range(2001):
+        t = j * DT
+        if j > 0:
+            d = 3.0 * np.array([math.sin(2 * math.pi * 0.7 * t), math.cos(2 * math.pi * 0.4 * t)])  # rad/s²
+            ueq = u + np.linalg.solve(A, d)  # the disturbance enters as a (slowly moving) equilibrium shift
+            v = ueq + Phi @ (v - ueq)
+        obs.update(t, v, u, q=np.zeros(2))
+        if j % 10 == 0:
+            u = np.clip(u + 0.05 * rng.standard_normal(2), -0.5, 0.5)
+    theta_b, var_b = obs.fits()["b"]
+    assert np.all(np.abs(1.0 / theta_b / T2 - 1.0) < 0.01), 1.0 / theta_b
+    assert np.all(np.isfinite(var_b))
+
+
+def test_bad_inertia_falls_back_to_the_independent_fit():
+    """An inertia callable returning a wrong shape or NaN is not used (the tick is fitted undecoupled)."""
+    for bad in (lambda q: np.eye(3), lambda q: np.full((2, 2), np.nan)):
+        err, obs = coupled_run(bad, 0, duration=2.0)
+        ref, _ = coupled_run(None, 0, duration=2.0)
+        assert np.allclose(err, ref)
+        assert np.all(np.isfinite(obs.T_m))

@@ -106,3 +106,49 @@ def test_bad_messages_time_backwards_and_stale_commands(rig):
     js.publish(msg(5000 * MS))
     js.publish(msg(0))
     assert spin_until(lambda: obs.count["clock_resets"] == 1 and stamp_to_ns(got[-1].header.stamp) == 0)
+
+
+def test_positions_feed_the_decoupling_and_missing_ones_are_counted(rig):
+    obs, got, diags, js, cmd, spin_until, msg = (rig[k] for k in
+                                                 ("obs", "got", "diags", "js", "cmd", "spin_until", "msg"))
+    assert obs.obs.inertia is not None  # decouple_with_model defaults to true: M(q) of the shared model
+    M = obs.obs.inertia([0.0] * 7)
+    assert M.shape == (7, 7) and all(M[i, i] > 0 for i in range(7))
+    js.publish(msg(0))
+    no_pos = msg(MS)
+    no_pos.position = []
+    js.publish(no_pos)
+    cmd.publish(msg(0))
+    for i in range(2, 12):
+        js.publish(msg(i * MS))
+    cmd.publish(msg(10 * MS))
+    assert spin_until(lambda: obs.count["no_positions"] == 1 and len(got) >= 2)
+    assert spin_until(lambda: any(kv.key == "decoupled" and kv.value == "True"
+                                  for d in diags for kv in d.status[0].values))
+
+
+def test_config_file_matches_table():
+    import pathlib
+
+    import yaml
+
+    from gen3_sim import node_utils as nu
+    from uncertainty_observer.observer_node import PARAMS
+
+    cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "uncertainty_observer.yaml"
+    values = yaml.safe_load(cfg.read_text())["observer_node"]["ros__parameters"]
+    assert set(values) == set(PARAMS)
+    nu.check_params_file(str(cfg), "observer_node", PARAMS)
+    for k, p in PARAMS.items():
+        assert values[k] == (list(p.default) if isinstance(p.default, tuple) else p.default), k
+
+
+def test_independent_mode_has_no_inertia():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = ObserverNode(context=ctx, parameter_overrides=[Parameter("decouple_with_model", value=False)])
+        assert node.obs.inertia is None
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

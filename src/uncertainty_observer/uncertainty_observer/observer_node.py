@@ -7,6 +7,9 @@ command arrives. If it does not come within ``command_timeout_s`` of *sim time* 
 states) or a newer command shows it never will, the last command is held and the period is flagged stale
 (it does not update T_m). On every joint state stamped on a control tick the estimate is published stamped
 with it (t = 0 included: nominal T_m).
+Decoupling (``decouple_with_model``, default true): the joint positions of /joint_states feed M(q) of the shared
+Gen3 model (gen3_sim.model.load_gen3_model, armature included) into the estimator, evaluated once per control
+tick (observer.py, *Coupling*); a joint state without finite positions is fitted without it (counted).
 """
 from __future__ import annotations
 
@@ -19,6 +22,25 @@ from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, eac
                                  positive, reliable_qos, run_node, stamp_to_ns)
 from uncertainty_observer.observer import ObserverParams, TimeConstantObserver, default_L
 
+
+
+def model_inertia(model=None):
+    """q -> M(q) + diag(armature) of the shared Gen3 model (gen3_sim.model.load_gen3_model), for the decoupled
+    tick fit (observer.py, fit b). It is the model the controllers use; no simulator state enters."""
+    if model is None:
+        from gen3_sim.model import load_gen3_model
+
+        model = load_gen3_model()
+    arm = np.asarray(model.armature, dtype=float)
+
+    def inertia(q):
+        M = model.mass_matrix(q)
+        M[np.diag_indices(M.shape[0])] += arm
+        return M
+
+    return inertia
+
+
 NODE_NAME = "observer_node"
 JOINTS = [f"joint_{i}" for i in range(1, 8)]
 _D = ObserverParams()
@@ -27,6 +49,10 @@ _L_DEFAULT = [float(x) for x in default_L([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0]
 
 def _int_ge0(v):
     return None if isinstance(v, int) and v >= 0 else "an integer >= 0"
+
+
+def _bool(v):
+    return None if isinstance(v, bool) else "true or false"
 
 
 def _int_gt0(v):
@@ -52,13 +78,22 @@ PARAMS = {
     "T_max": Param(_D.T_max, "upper bound of T_m [s]", positive),
     "T_m_nominal": Param(_D.T_m_nominal, "start value of T_m [s]", positive),
     "excitation_threshold": Param(_D.excitation_threshold,
-                                  "min |q̇_0 - q̇_d| [rad/s] for a period to update T_m (else held)", non_negative),
+                                  "min |q̇_0 - q̇_d| [rad/s] of a period (within-period fit) and min sqrt of the "
+                                  "forgotten sum of command steps squared (tick fit) for T_m to update (else held)",
+                                  non_negative),
     "settle_samples": Param(_D.settle_samples, "samples after a tick left out of the T_m fit", _int_ge0),
     "theta_rate": Param(_D.theta_rate, "random-walk intensity of 1/T_m [1/s per sqrt(s)]: tracking speed",
                         positive),
     "c_rate": Param(_D.c_rate, "random-walk intensity of the non-decaying acceleration c [rad/s^2 per sqrt(s)]",
                     positive),
     "kappa2_noise": Param(_D.kappa2_noise, "effective std of κ2 about the model [rad/s^2]", positive),
+    "jump_fit_samples": Param(_D.jump_fit_samples, "samples each side of a control tick in the tick-jump fit of "
+                              "T_m (2 .. samples per period - 1)", _int_gt0),
+    "fit_window_s": Param(_D.fit_window_s, "forgetting time constant of the tick-jump fit and of the "
+                          "within-period fit's residual level [s]", positive),
+    "decouple_with_model": Param(True, "decouple the joints in both T_m fits with M(q) of the shared Gen3 "
+                                 "model (q from /joint_states); false = the paper's independent per-joint estimate",
+                                 _bool),
     "T_m_filter_s": Param(_D.T_m_filter_s, "low-pass time constant of the published T_m [s] (0 = none)",
                           non_negative),
     "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
@@ -89,9 +124,10 @@ def _make_class():
             op = ObserverParams(**{k: c[k] for k in ("lambda0", "lambda1", "lambda2", "joint_state_rate", "t_c",
                                                       "T_min", "T_max", "T_m_nominal", "excitation_threshold",
                                                       "settle_samples", "theta_rate", "c_rate", "kappa2_noise",
-                                                      "T_m_filter_s", "gap_reset_s")}, L=tuple(c["L"]))
+                                                      "jump_fit_samples", "fit_window_s", "T_m_filter_s",
+                                                      "gap_reset_s")}, L=tuple(c["L"]))
             try:
-                self.obs = TimeConstantObserver(op)
+                self.obs = TimeConstantObserver(op, inertia=model_inertia() if c["decouple_with_model"] else None)
             except ValueError as e:
                 from gen3_sim.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': {e}") from None
@@ -102,7 +138,7 @@ def _make_class():
             self.last_msg = None  # the newest T_m message (re-sent with a re-sent tick)
             self.count = dict(joint_states=0, commands=0, rejected_names=0, rejected_nan=0, duplicates=0,
                               time_backwards=0, clock_resets=0, stale_commands=0, buffer_overflows=0,
-                              published=0)
+                              published=0, no_positions=0)
             self._warned = set()
             self._reset_state()
             self._JointState = JointState
@@ -115,7 +151,7 @@ def _make_class():
 
         # -- state -------------------------------------------------------------------------------
         def _reset_state(self):
-            self.buffer = deque()  # (stamp_ns, qdot) in stamp order, waiting for commands
+            self.buffer = deque()  # (stamp_ns, (qdot, q)) in stamp order, waiting for commands
             self.commands = {}  # stamp_ns -> qdot_d
             self.newest_cmd_ns = None
             self.last_cmd = np.zeros(7)
@@ -149,7 +185,18 @@ def _make_class():
                 self.count["rejected_nan"] += 1
                 self._warn("nan_" + what, f"{what}: NaN/inf velocity; message ignored")
                 return None
-            return v
+            if what != "joint_states":
+                return v
+            # Positions only feed the decoupling M(q): without them (or NaN) that tick is fitted undecoupled.
+            q = None
+            if len(msg.position) == len(names):
+                q = np.array([msg.position[idx[j]] for j in self.joints], dtype=float)
+                if not np.all(np.isfinite(q)):
+                    q = None
+            if q is None and self.obs.inertia is not None:
+                self.count["no_positions"] += 1
+                self._warn("pos", "joint_states without finite positions: that tick's T_m fit is not decoupled")
+            return v, q
 
         # -- callbacks ---------------------------------------------------------------------------
         def _on_command(self, msg):
@@ -171,8 +218,8 @@ def _make_class():
 
         def _on_joint_state(self, msg):
             try:
-                v = self._extract(msg, "joint_states")
-                if v is None:
+                vq = self._extract(msg, "joint_states")
+                if vq is None:
                     return
                 ns = stamp_to_ns(msg.header.stamp)
                 if self.last_js_ns is not None and ns <= self.last_js_ns:
@@ -196,7 +243,7 @@ def _make_class():
                         return
                 self.count["joint_states"] += 1
                 self.last_js_ns = ns
-                self.buffer.append((ns, v))
+                self.buffer.append((ns, vq))
                 if len(self.buffer) > self.cfg["max_buffer"]:
                     self.count["buffer_overflows"] += 1
                 self._drain()
@@ -206,7 +253,7 @@ def _make_class():
         # -- processing --------------------------------------------------------------------------
         def _drain(self):
             while self.buffer:
-                ns, v = self.buffer[0]
+                ns, (v, q) = self.buffer[0]
                 first = self.obs.last_time is None
                 fresh = True
                 if first:
@@ -231,7 +278,7 @@ def _make_class():
                 if fresh:
                     self.stale_now = False
                 self.buffer.popleft()
-                self.obs.update(ns * 1e-9, v, u, command_fresh=fresh)
+                self.obs.update(ns * 1e-9, v, u, command_fresh=fresh, q=q)
                 if ns % self.tc_ns == 0:
                     self._publish(ns)
 
@@ -261,7 +308,9 @@ def _make_class():
             vals.update(commands_stale=stale, buffered=len(self.buffer),
                         excitation=[float(x) for x in self.obs.excitation],
                         T_m=[float(x) for x in T], T_m_spread=float(T.max() - T.min()),
-                        theta_std=[float(x) for x in self.obs.theta_std])
+                        theta_std=[float(x) for x in self.obs.theta_std],
+                        tick_fit_weight=[float(x) for x in self.obs.fit_weight],
+                        decoupled=self.obs.inertia is not None)
             self.diag_pub.publish(diagnostic_array(ns, NODE_NAME, "uncertainty_observer", level, msg, vals))
 
     return _ObserverNode
