@@ -59,6 +59,8 @@ mpc_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
     # Circle radius [m]
@@ -182,6 +184,8 @@ ik_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
     # Circle radius [m]
@@ -305,6 +309,8 @@ dls_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
     # Circle radius [m]

@@ -16,6 +16,7 @@ Real time: each joint state that starts a new control period is computed at once
 """
 from __future__ import annotations
 
+import array
 import math
 import time
 
@@ -98,6 +99,8 @@ PARAMS: dict[str, Param] = {
     "ar_ridge": Param(1e-6, "AR ridge weight (relative to the normal matrix's mean diagonal)", non_negative),
     "ar_min_fit_s": Param(2.0, "History needed before the first AR fit [s] (constant velocity until then)",
                           positive),
+    "ar_velocity_model": Param("pose", "Base velocities over the horizon: twist (AR model of the measured twist) "
+                               "or pose (derivative of the predicted poses)", one_of("twist", "pose")),
     # -- reference ------------------------------------------------------------------------------
     "reference_center_world": Param([0.0, 0.0, 0.8], "Circle centre in world [m]", _vec3),
     "reference_radius": Param(0.5, "Circle radius [m]", non_negative),
@@ -182,7 +185,8 @@ def config_from_params(v: dict) -> ControllerConfig:
                     max_iter=v["max_iter"], eps_abs=v["eps_abs"], eps_rel=v["eps_rel"])
     pred = PredictorParams(kind=v["predictor"], order=v["ar_order"], window_s=v["ar_window_s"],
                            sample_period_s=v["ar_sample_period_s"], refit_interval_s=v["ar_refit_interval_s"],
-                           ridge=v["ar_ridge"], min_fit_s=min(v["ar_min_fit_s"], v["ar_window_s"]))
+                           ridge=v["ar_ridge"], min_fit_s=min(v["ar_min_fit_s"], v["ar_window_s"]),
+                           velocity_model=v["ar_velocity_model"])
     ref = ReferenceParams(center_world=tuple(v["reference_center_world"]), radius=v["reference_radius"],
                           period=v["reference_period"], start_angle=v["reference_start_angle"],
                           yaw_mode=v["reference_yaw_mode"], yaw_offset=v["reference_yaw_offset"],
@@ -279,6 +283,7 @@ class ControllerNode(Node):
         self._tm_last = None
         self._tm_wall = None
         self._observer_absent = False
+        self._base_absent = False                   # base motion given up on after a timeout, until heard again
         self._base: dict[int, dict] = {}            # stamp -> {'pose': (p, q), 'twist': (v, w)}
         self._pose_max_ns = -1
         self._twist_max_ns = -1
@@ -293,7 +298,7 @@ class ControllerNode(Node):
         self.counts = {k: 0 for k in (
             "ticks", "halted_ticks", "rejected_joint_states", "rejected_base", "rejected_accel", "rejected_T_m",
             "future_base_held", "base_wait_timeouts", "T_m_wait_timeouts", "T_m_stale_ticks", "resent_commands",
-            "late_joint_states", "skipped_ticks", "fallbacks")}
+            "late_joint_states", "skipped_ticks", "fallbacks", "saturated_ticks")}
         self._solve_ms = []
         self._solve_hist = DurationHistogram()
 
@@ -312,6 +317,8 @@ class ControllerNode(Node):
             name = v["forward_controller_name"].strip("/")
             self.pub_fwd = self.create_publisher(Float64MultiArray, f"/{name}/commands", qos)
         self._JointState, self._PoseStamped, self._F64 = JointState, PoseStamped, Float64MultiArray
+        self._cmd_msg = JointState()
+        self._cmd_msg.name = list(self.joint_names)
         self.create_subscription(JointState, v["joint_states_topic"], self._on_joint_state, qos)
         self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, qos)
         self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, qos)
@@ -334,21 +341,19 @@ class ControllerNode(Node):
         self._js_wall = self._wall()
         if ns > self._newest_js_ns:
             self._newest_js_ns = ns
-        idx = {n: i for i, n in enumerate(msg.name)}
-        q = qd = None
-        try:
-            sel = [idx[n] for n in self.joint_names]
-            q = np.array([msg.position[i] for i in sel], dtype=float)
-            qd = np.array([msg.velocity[i] for i in sel], dtype=float)
-            good = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
-        except (KeyError, IndexError):
-            good = False
+        on_tick = ns % self.t_c_ns == 0
+        if self.lockstep and not on_tick:
+            # Between ticks (9 of 10 messages at 1 kHz) only the check matters: it is counted if bad.
+            if not self._joint_state_good(msg):
+                self.counts["rejected_joint_states"] += 1
+                self._warn_throttled("rejected a joint state (missing joints or non-finite values)")
+            return
+        q, qd = self._parse_joint_state(msg)
+        good = q is not None
         if not good:
             self.counts["rejected_joint_states"] += 1
             self._warn_throttled("rejected a joint state (missing joints or non-finite values)")
         if self.lockstep:
-            if ns % self.t_c_ns != 0:
-                return
             if ns <= self._last_tick_ns:
                 if ns == self._last_tick_ns and self._last_msgs is not None:
                     self._publish(*self._last_msgs)  # the sim re-sent the tick: it may have missed our answer
@@ -363,8 +368,35 @@ class ControllerNode(Node):
             self._ticks = {ns: (q, qd) if good else None}  # real time: only the newest tick matters
         self._try_compute()
 
+    def _joint_state_good(self, msg) -> bool:
+        """Every joint named, with a finite position and velocity (the test of _parse_joint_state, cheaper)."""
+        n = len(self.joint_names)
+        pos, vel = msg.position, msg.velocity
+        if msg.name == self.joint_names and len(pos) == n and len(vel) == n:  # the sim's own layout
+            return all(map(math.isfinite, pos)) and all(map(math.isfinite, vel))
+        return self._parse_joint_state(msg)[0] is not None
+
+    def _parse_joint_state(self, msg):
+        """(q, qd) in joint_names order, matched by name; (None, None) if a joint is missing or a value non-finite."""
+        n = len(self.joint_names)
+        pos, vel = msg.position, msg.velocity
+        if msg.name == self.joint_names and len(pos) == n and len(vel) == n:  # the sim's own layout: no lookup
+            q, qd = np.array(pos, dtype=float), np.array(vel, dtype=float)
+        else:
+            idx = {name: i for i, name in enumerate(msg.name)}
+            try:
+                sel = [idx[name] for name in self.joint_names]
+                q = np.array([pos[i] for i in sel], dtype=float)
+                qd = np.array([vel[i] for i in sel], dtype=float)
+            except (KeyError, IndexError):
+                return None, None
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            return None, None
+        return q, qd
+
     def _on_pose(self, msg):
         ns = stamp_to_ns(msg.header.stamp)
+        self._base_absent &= ns <= self._pose_max_ns
         self._pose_max_ns = max(self._pose_max_ns, ns)
         p, o = msg.pose.position, msg.pose.orientation
         vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
@@ -377,6 +409,7 @@ class ControllerNode(Node):
 
     def _on_twist(self, msg):
         ns = stamp_to_ns(msg.header.stamp)
+        self._base_absent &= ns <= self._twist_max_ns
         self._twist_max_ns = max(self._twist_max_ns, ns)
         lin, ang = msg.twist.linear, msg.twist.angular
         vals = (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
@@ -441,10 +474,13 @@ class ControllerNode(Node):
         limit = self.p["lockstep_startup_timeout_s"] if self._last_tick_ns < 0 else self._timeout_wall
         timed_out = now - self._wait_since >= limit
         base_ok = (not self.controller.needs_base) or (self._pose_max_ns >= k and self._twist_max_ns >= k)
-        if not base_ok and not timed_out:
+        if not base_ok and not timed_out and not self._base_absent:
             return False
-        if not base_ok:
+        if not base_ok and not self._base_absent:
+            # Given up on until a new sample comes: a stopped player must not cost this wait on every tick
+            # (the node would fall ever further behind the sim); the watchdog then halts on the base's age.
             self.counts["base_wait_timeouts"] += 1
+            self._base_absent = True
         if self.controller.uses_T_m and k not in self._tm:
             alive = (self._tm_wall is not None and now - self._tm_wall < limit)
             if self._tm_wall is None and not self._observer_absent and not timed_out:
@@ -518,6 +554,8 @@ class ControllerNode(Node):
         self._last_status, self._last_info = out.status, out.info
         if out.status.startswith("fallback") or out.status in ("rejected_input", "law_non_finite"):
             self.counts["fallbacks"] += 1
+        # Saturation (a joint at its velocity limit) is the arm's own limit, not a fault: counted, visible.
+        self.counts["saturated_ticks"] += bool(np.any(np.abs(out.u) >= self.controller.u_max * (1.0 - 1e-3)))
         self._solve_ms.append(out.info.get("solve_time_ms", 0.0))
         self._solve_hist.add(out.info.get("solve_time_ms", 0.0))
         self._publish_tick(k, out.u, out.p_ref_world, out.R_ref_world)
@@ -539,10 +577,9 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------------------------------
     def _publish_tick(self, k: int, u, p_ref, R_ref):
         stamp = ns_to_stamp(k)
-        cmd = self._JointState()
+        cmd = self._cmd_msg  # one object, refilled (publish serializes at once; a resend re-publishes the newest)
         cmd.header.stamp = stamp
-        cmd.name = list(self.joint_names)
-        cmd.velocity = [float(x) for x in u]
+        cmd.velocity = array.array("d", np.asarray(u, dtype=float).tobytes())
         ref = None
         if p_ref is not None and np.all(np.isfinite(p_ref)):
             ref = self._PoseStamped()
@@ -617,7 +654,9 @@ class ControllerNode(Node):
 
 
 def _main(node_name: str, args=None) -> int:
-    return run_node(lambda: ControllerNode(node_name), node_name, spec_for(node_name), args)
+    # config_from_params also checks the rules between keys (N_c <= N_p, ...) against the files, before start-up.
+    return run_node(lambda: ControllerNode(node_name), node_name, spec_for(node_name), args,
+                    check_values=config_from_params)
 
 
 def main_mpc(args=None):

@@ -49,10 +49,18 @@ class PredictorParams:
     refit_interval_s: float = 1.0    # how often the AR coefficients are re-estimated (s)
     ridge: float = 1e-6              # ridge weight, relative to the mean diagonal of the normal matrix
     min_fit_s: float = 2.0           # history needed before the first fit; constant velocity until then
+    # Velocities over the horizon (the velocity part of X_d): 'twist' = an AR model of the measured twist itself,
+    # started from the newest twist; 'pose' = the derivative of the predicted poses (also the fallback when the
+    # samples carry no twist). 'twist' predicts the velocity 7x better at 0.2 s (bench/predictor.py), yet the
+    # closed loop is ~9 % worse with it on the open sea (run_experiment, bench/sweep.py): the MPC then gets
+    # pose and velocity rows that disagree. Default 'pose' until that is understood.
+    velocity_model: str = "pose"
 
     def __post_init__(self):
         if self.kind not in ("ar", "hold", "cv"):
             raise ValueError(f"predictor kind is {self.kind!r}; expected 'ar', 'hold' or 'cv'")
+        if self.velocity_model not in ("twist", "pose"):
+            raise ValueError(f"predictor velocity_model is {self.velocity_model!r}; expected 'twist' or 'pose'")
         if not (isinstance(self.order, int) and self.order >= 1):
             raise ValueError(f"predictor order is {self.order!r}; expected an integer >= 1")
         for name in ("window_s", "sample_period_s", "refit_interval_s", "min_fit_s"):
@@ -302,8 +310,10 @@ class ARPredictor(Predictor):
         pr = self.params
         super().__init__(history_s=pr.window_s + (pr.order + 2) * pr.sample_period_s)
         self._q_mean = None          # mean attitude (xyzw) the attitude DoFs are measured from
-        self._coef = None            # (6, order) AR coefficients
+        self._coef = None            # (6, order) AR coefficients of the pose DoFs
         self._icpt = None            # (6,) intercepts
+        self._coef_v = None          # (6, order) of the twist [ṗ world; ω body] (velocity_model 'twist')
+        self._icpt_v = None
         self._t_fit = -math.inf
         self.fits = 0
         self.fallbacks = 0           # predictions made by constant velocity (warm-up, gaps, unstable fit)
@@ -331,12 +341,25 @@ class ARPredictor(Predictor):
         p, q = self._interp_pose(grid)
         qm = q.sum(axis=0)  # quaternion mean (sequence already sign-continuous)
         self._q_mean = qm / np.linalg.norm(qm)
-        x = self._dof(p, q)
+        self._coef, self._icpt = self._fit_ar(self._dof(p, q))
+        # The twist's own AR model (velocity_model 'twist'): only if every sample of the window carried one.
+        self._coef_v = self._icpt_v = None
+        if pr.velocity_model == "twist":
+            tv = self._twist_dof(grid)
+            if tv is not None:
+                self._coef_v, self._icpt_v = self._fit_ar(tv)
+        self._t_fit = t_last
+        self.fits += 1
+
+    def _fit_ar(self, x: np.ndarray):
+        """Ridge least squares of x[n] = Σ_i a_i x[n-i] + c per column of x (m, D). Returns (D, order), (D,)."""
+        pr = self.params
         k = pr.order
+        m, D = x.shape
         rows = m - k
-        coef = np.zeros((6, k))
-        icpt = np.zeros(6)
-        for d in range(6):
+        coef = np.zeros((D, k))
+        icpt = np.zeros(D)
+        for d in range(D):
             xd = x[:, d]
             # regressors: x[n-1] .. x[n-k] and 1
             X = np.empty((rows, k + 1))
@@ -352,9 +375,34 @@ class ARPredictor(Predictor):
             except np.linalg.LinAlgError:
                 sol = np.linalg.lstsq(A, X.T @ y, rcond=None)[0]
             coef[d], icpt[d] = sol[:k], sol[k]
-        self._coef, self._icpt = coef, icpt
-        self._t_fit = t_last
-        self.fits += 1
+        return coef, icpt
+
+    def _twist_dof(self, times: np.ndarray):
+        """The measured twist at ``times`` as 6 smooth signals [ṗ in world; ω in usv axes], or None if the
+        history lacks a twist there. World ṗ (not the body-frame Rᵀṗ of the message): the MPC needs ṗ, and in
+        world the wave motion's velocity is as narrow-band as its position."""
+        t = self._t[: self._n]
+        j = np.clip(np.searchsorted(t, times, side="right"), 1, self._n - 1)
+        lo = max(int(j.min()) - 1, 0)
+        if not (np.all(np.isfinite(self._v[lo: self._n])) and np.all(np.isfinite(self._w[lo: self._n]))):
+            return None
+        t0, t1 = t[j - 1], t[j]
+        a = np.clip((times - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0, 1.0)[:, None]
+        v_w = np.einsum("nij,nj->ni", quat_to_matrix(self._q[lo: self._n]), self._v[lo: self._n])
+        v = v_w[j - 1 - lo] * (1 - a) + v_w[j - lo] * a
+        w = self._w[j - 1] * (1 - a) + self._w[j] * a
+        return np.hstack([v, w])
+
+    @staticmethod
+    def _run_ar(x0: np.ndarray, coef: np.ndarray, icpt: np.ndarray, steps: int) -> np.ndarray:
+        """x0 (k+1, D) known points, oldest first; returns (k+1+steps, D) with the AR recursion appended."""
+        k = coef.shape[1]
+        x = np.empty((x0.shape[0] + steps, x0.shape[1]))
+        x[: x0.shape[0]] = x0
+        for j in range(x0.shape[0], x.shape[0]):
+            past = x[j - 1: j - 1 - k: -1]  # lags 1..k (j - 1 - k >= 0 always)
+            x[j] = np.einsum("dk,kd->d", coef, past) + icpt
+        return x
 
     def _predict(self, t, times):
         pr = self.params
@@ -368,21 +416,30 @@ class ARPredictor(Predictor):
         steps = max(1, int(math.ceil((times[-1] - t_a) / dt - 1e-9))) + 1
         lag_t = t_a - dt * np.arange(k, -1, -1)  # k+1 known points: oldest .. t_a (one spare for the gradient)
         p, q = self._interp_pose(lag_t)
-        x = np.empty((k + 1 + steps, 6))
-        x[: k + 1] = self._dof(p, q)
-        for j in range(k + 1, k + 1 + steps):
-            past = x[j - 1: j - 1 - k: -1]  # lags 1..k (j - 1 - k >= 0 always)
-            x[j] = np.einsum("dk,kd->d", self._coef, past) + self._icpt
+        x = self._run_ar(self._dof(p, q), self._coef, self._icpt, steps)
         if not np.all(np.isfinite(x)) or np.abs(x[k + 1:, 3:]).max() > np.pi:
             self.fallbacks += 1  # an unstable fit: do not let it steer the arm
             return self._cv(times)
         tg = t_a + dt * np.arange(-k, steps + 1)
-        xd = np.gradient(x, dt, axis=0)
         X = np.stack([np.interp(times, tg, x[:, d]) for d in range(6)], axis=1)
-        Xd = np.stack([np.interp(times, tg, xd[:, d]) for d in range(6)], axis=1)
         qq = quat_mul(self._q_mean, rotvec_to_quat(X[:, 3:]))
-        w_body = np.einsum("nij,nj->ni", _right_jacobian(X[:, 3:]), Xd[:, 3:])
-        return BasePrediction(times, X[:, :3], quat_to_matrix(qq), Xd[:, :3], w_body)
+        v_world = w_body = None
+        if self._coef_v is not None:
+            # Velocities from the twist's own AR model, started from the measured twist: at short horizons it
+            # is the measurement itself, not a finite difference of the pose grid (bench/predictor.py: at
+            # 0.05 s this halves the velocity error of the open sea).
+            tv = self._twist_dof(lag_t)
+            if tv is not None:
+                xv = self._run_ar(tv, self._coef_v, self._icpt_v, steps)
+                if np.all(np.isfinite(xv)):
+                    V = np.stack([np.interp(times, tg, xv[:, d]) for d in range(6)], axis=1)
+                    v_world, w_body = V[:, :3], V[:, 3:]
+        if v_world is None:
+            xd = np.gradient(x, dt, axis=0)
+            Xd = np.stack([np.interp(times, tg, xd[:, d]) for d in range(6)], axis=1)
+            v_world = Xd[:, :3]
+            w_body = np.einsum("nij,nj->ni", _right_jacobian(X[:, 3:]), Xd[:, 3:])
+        return BasePrediction(times, X[:, :3], quat_to_matrix(qq), v_world, w_body)
 
 
 class OraclePredictor(Predictor):

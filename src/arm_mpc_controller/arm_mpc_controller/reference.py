@@ -33,10 +33,17 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def _components(q):
+    """The four components of xyzw quaternion(s) along the last axis (what np.moveaxis(q, -1, 0) unpacks to,
+    without its ~10 us of axis bookkeeping: the predictor calls this thousands of times per sim second)."""
+    q = np.asarray(q, dtype=float)
+    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of xyzw quaternions (broadcasts over leading axes)."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    ax, ay, az, aw = _components(a)
+    bx, by, bz, bw = _components(b)
     return np.stack(
         [
             aw * bx + ax * bw + ay * bz - az * by,
@@ -77,7 +84,7 @@ def rotvec_to_quat(r: np.ndarray) -> np.ndarray:
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = np.moveaxis(quat_normalize(q), -1, 0)
+    x, y, z, w = _components(quat_normalize(q))
     R = np.stack(
         [
             1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),

@@ -136,3 +136,40 @@ def test_oracle_returns_the_true_future_with_offset():
     assert not o.realisable
     out = o.predict(2.0, [2.1, 2.2])
     assert np.allclose(out.p, waves(np.array([3.6, 3.7]))[0])
+
+
+def _wave_twist(t):
+    """World velocity and body rates of waves() (small rotations: ω ≈ d(rotvec)/dt, exact enough here)."""
+    h = 1e-4
+    p1, r1 = waves(t + h)
+    p0, r0 = waves(t - h)
+    return (p1 - p0) / (2 * h), (r1 - r0) / (2 * h)
+
+
+def test_twist_velocity_model_predicts_velocities_better_than_differentiated_poses():
+    errs = {}
+    for vm in ("twist", "pose"):
+        pred = ARPredictor(PredictorParams(velocity_model=vm))
+        ts = np.arange(0.0, 12.0, T_C)
+        P, Rv = waves(ts)
+        V, W = _wave_twist(ts)
+        e = []
+        for i, t in enumerate(ts):
+            R = _R(Rv[i])
+            pred.add_sample(t, P[i], rotvec_to_quat(Rv[i]), v_body=R.T @ V[i], w_body=W[i])
+            if t >= 8.0:
+                times = t + T_C * np.arange(1, N_P + 1)
+                out = pred.predict(t, times)
+                e.append(out.v_world - _wave_twist(times)[0])
+        errs[vm] = np.sqrt(np.mean(np.array(e) ** 2))
+    assert errs["twist"] < 0.5 * errs["pose"], errs
+
+
+def _R(r):
+    from arm_mpc_controller.reference import quat_to_matrix
+    return quat_to_matrix(rotvec_to_quat(r))
+
+
+def test_velocity_model_is_checked():
+    with pytest.raises(ValueError, match="velocity_model"):
+        PredictorParams(velocity_model="spline")

@@ -201,6 +201,19 @@ def last_diag(rec: RunRecording, node_prefix: str, key: str) -> float | None:
     return None
 
 
+def saturated_command_pct(rec: RunRecording, u_max, warmup_s: float = 0.0, tol: float = 1e-3) -> float | None:
+    """Share (%) of the recorded commands after warm-up with at least one joint at its velocity limit
+    (|u_i| >= u_max_i (1 - tol)): how often the arm, not the law, set the pace."""
+    if rec.cmd is None:
+        return None
+    t, u = rec.cmd
+    keep = t >= warmup_s
+    if not keep.any():
+        return None
+    at_limit = np.any(np.abs(u[keep]) >= np.asarray(u_max, dtype=float) * (1.0 - tol), axis=1)
+    return float(100.0 * at_limit.mean())
+
+
 def summarise(rec: RunRecording, warmup_s: float) -> dict:
     """The error figures of summary.json for one run (errors after `warmup_s` of sim time)."""
     t, p_err, a_err = tracking_errors(rec)

@@ -1,0 +1,128 @@
+"""The experiment's closed loop without ROS: the cores the nodes wrap, wired with the nodes' timing (pure).
+
+gen3_sim.dynamics.ArmOnMovingBase at its physics step (1 kHz) with the base motion of a bag, the
+arm_mpc_controller Controller at t_c (100 Hz) and, for the laws that use it, the uncertainty observer core
+(uncertainty_observer.observer.TimeConstantObserver) on every joint state. Timing as docs/interfaces.md's
+lockstep protocol, so a figure from here is the figure the nodes would give on the same bag:
+
+* tick k at t_k = k·t_c: the controller gets every base sample with stamp <= t_k (stamp = bag time − start
+  offset, as the player re-stamps), the joint state stamped t_k, and the observer's T_m stamped t_k;
+* its command (stamped t_k) acts over (t_k, t_{k+1}]: the sim integrates physics steps from t_k with it, the
+  base interpolated at the start of each step (as sim_node.base_at);
+* the observer processes every joint state in (t_k, t_{k+1}] with the command stamped t_k;
+* errors are taken at each tick after the warm-up between the true end-effector pose in world and the reference
+  the controller produced for that tick (what the evaluation reads from /arm/end_effector_pose and
+  /arm/reference_pose).
+
+Only used by benches and tests: the experiment itself runs the nodes (run_experiment.py).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ClosedLoopResult:
+    mean_position_error_cm: float
+    mean_attitude_error_deg: float
+    max_position_error_cm: float
+    max_attitude_error_deg: float
+    step_cpu_ms_mean: float          # CPU time of Controller.step per tick (law + predictor + model)
+    step_cpu_ms_p99: float
+    time_constant_error_pct: float | None   # median over joints of the median |T̂ − T| / T (laws with observer)
+    ticks: int
+    statuses: dict = field(default_factory=dict)
+    prediction_nrmse: float | None = None
+
+
+def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
+                    sim_kwargs: dict | None = None, observer_params=None, model=None) -> ClosedLoopResult:
+    """Run ``config`` (a ControllerConfig) on ``track`` (a BaseMotionTrack) for ``duration_s`` sim seconds.
+
+    sim_kwargs: keyword arguments of ArmOnMovingBase (q0, dt, T_m, T_i, armature, ...; base offset defaults to
+    the controller's). observer_params: ObserverParams for the laws that use T_m (default: its defaults).
+    """
+    from gen3_sim.dynamics import ArmOnMovingBase, BaseState
+    from gen3_sim.model import load_gen3_model
+    from uncertainty_observer.observer import ObserverParams, TimeConstantObserver
+
+    from ..controllers import Controller
+    from ..reference import pose_errors, quat_to_matrix
+
+    if not duration_s > warmup_s >= 0:
+        raise ValueError(f"need duration_s > warmup_s >= 0, got {duration_s}, {warmup_s}")
+    model = model if model is not None else load_gen3_model()
+    off = config.base_offset
+    kw = {"base_offset_xyz": tuple(off.xyz), "q0": tuple(config.posture_q)}
+    kw.update(sim_kwargs or {})
+    if "base_offset_rpy" not in kw and not np.allclose(off.R, np.eye(3)):
+        raise ValueError("sim_kwargs must give base_offset_rpy when the controller's base offset is rotated")
+    arm = ArmOnMovingBase(model, **kw)
+    ctl = Controller(config, model=model, oracle_track=track if config.kind == "oracle" else None,
+                     oracle_time_offset=start_offset_s)
+    obs = None
+    if ctl.uses_T_m:
+        from uncertainty_observer.observer_node import model_inertia  # as the node: M(q) of the shared model
+        obs = TimeConstantObserver(observer_params or ObserverParams(t_c=ctl.t_c, joint_state_rate=1.0 / arm.dt),
+                                   inertia=model_inertia(model))
+    t_c, dt = ctl.t_c, arm.dt
+    n_sub = int(round(t_c / dt))
+    if abs(n_sub * dt - t_c) > 1e-9:
+        raise ValueError(f"t_c ({t_c}) must be a multiple of the physics step ({dt})")
+    n_ticks = int(round(duration_s / t_c))
+    stamps = track.t - start_offset_s          # sim time of each bag sample
+    i_next = int(np.searchsorted(stamps, -1e-12))  # first sample at or after sim time 0
+
+    def base_at(t):
+        s = track.sample(t + start_offset_s)
+        return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
+                         a_body=s["a_body"], dw_body=s["dw_body"])
+
+    u = np.zeros(arm.n)
+    if obs is not None:
+        q0, v0 = arm.measure()[:2]
+        obs.update(0.0, v0, u, q=q0)   # the joint state stamped 0 (no command yet: zero held)
+    pos_err, att_err, cpu, tm_err = [], [], [], []
+    statuses: dict[str, int] = {}
+    for k in range(n_ticks):
+        t_k = k * t_c
+        while i_next < stamps.size and stamps[i_next] <= t_k + 1e-9:
+            j = i_next
+            ctl.add_base_sample(stamps[j], track.p[j], track.quat[j], track.v_body[j], track.w_body[j],
+                                track.a_body[j])
+            i_next += 1
+        q, qd = arm.measure()
+        T_m = obs.T_m.copy() if obs is not None else None
+        c0 = time.process_time()
+        out = ctl.step(t_k, q, qd, T_m)
+        cpu.append(time.process_time() - c0)
+        statuses[out.status] = statuses.get(out.status, 0) + 1
+        if t_k >= warmup_s - 1e-9:
+            p_w, R_w = arm.ee_pose_world(base_at(t_k))
+            e_p, e_r = pose_errors(p_w, R_w, out.p_ref_world, out.R_ref_world)
+            pos_err.append(e_p)
+            att_err.append(e_r)
+            if obs is not None:
+                T_true = arm.true_time_constants()
+                tm_err.append(np.abs(obs.T_m - T_true) / T_true)
+        u = out.u
+        for s in range(n_sub):
+            arm.step(u, base_at(t_k + s * dt))
+            if obs is not None:
+                q_s, v_s = arm.measure()[:2]
+                obs.update(t_k + (s + 1) * dt, v_s, u, q=q_s)
+    pe, ae = np.array(pos_err), np.degrees(np.array(att_err))
+    cpu_ms = 1e3 * np.array(cpu)
+    tm = None
+    if tm_err:
+        tm = float(np.median(np.median(np.array(tm_err), axis=0)) * 100.0)
+    nrmse = ctl.predictor.error_stats()["nrmse_overall"] if ctl.predictor.realisable else None
+    return ClosedLoopResult(
+        mean_position_error_cm=float(100 * pe.mean()), mean_attitude_error_deg=float(ae.mean()),
+        max_position_error_cm=float(100 * pe.max()), max_attitude_error_deg=float(ae.max()),
+        step_cpu_ms_mean=float(cpu_ms.mean()), step_cpu_ms_p99=float(np.percentile(cpu_ms, 99)),
+        time_constant_error_pct=tm, ticks=int(pe.size), statuses=statuses,
+        prediction_nrmse=None if nrmse is None or not np.isfinite(nrmse) else float(nrmse))
