@@ -28,7 +28,11 @@ INSTALL = ROOT / "install"
 CONFIG = ROOT / "config"
 SCENARIOS = {"inner_bay": ROOT / "bags" / "inner_bay_ss1", "open_sea": ROOT / "bags" / "open_sea_ss3"}
 CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "oracle"]
-ALL_CONTROLLERS = ["ik", "dls", "mpc"]  # `--controller all`: the paper's pair and the strong baseline
+# `--controller all`: the paper's pair, the strong baseline, the observer's value (mpc_fixed_tm) and the bound that
+# perfect preview gives (oracle, not realisable)
+ALL_CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "oracle"]
+# Bundled bag directory name -> make_bags scenario (its seed is make_bags' --seed 1 plus the scenario's offset)
+BAG_SCENARIO = {"inner_bay": "inner_bay_ss1", "open_sea": "open_sea_ss3"}
 # controller kind -> (package executable, node name). mpc_fixed_tm and oracle are the MPC node with another law.
 CONTROLLER_EXE = {"ik": "ik_node", "dls": "dls_node", "mpc": "mpc_node", "mpc_fixed_tm": "mpc_node", "oracle": "mpc_node"}
 NODES = {  # role -> (package, executable, node name, config file)
@@ -98,10 +102,11 @@ class Run:
     out_dir: Path
     domain_id: int
     base_topic: str
+    seed: int = 1  # make_bags seed of the bag (1 = the bundled one)
 
     @property
     def name(self) -> str:
-        return f"{self.scenario}_{self.controller}"
+        return f"{self.scenario}_{self.controller}" + ("" if self.seed == 1 else f"_seed{self.seed}")
 
     @property
     def controller_node(self) -> str:
@@ -160,6 +165,17 @@ class ProcessGroup:
                                             stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
         fh.close()
 
+    def exited_unreaped(self) -> bool:
+        """True if a child has ended but is not reaped yet (its /proc entry still holds its CPU times)."""
+        for p in self.procs.values():
+            if p.returncode is None:
+                try:
+                    if os.waitid(os.P_PID, p.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
+                        return True
+                except ChildProcessError:
+                    pass
+        return False
+
     def dead(self) -> list[tuple[str, int]]:
         return [(r, p.returncode) for r, p in self.procs.items() if p.poll() is not None]
 
@@ -181,6 +197,22 @@ class ProcessGroup:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def cpu_seconds(pid: int | None = None) -> float | None:
+    """User + system CPU seconds of a process (this one when pid is None), from /proc; None if it is gone.
+
+    Why CPU and not wall time: the machine is shared, so wall time measures the neighbours too, while the CPU a
+    node spends per sim second is what the lockstep run costs wherever it runs.
+    """
+    if pid is None:
+        t = os.times()
+        return t.user + t.system
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def progress_line(run: Run, sim_t: float, wall: float) -> str:
@@ -233,8 +265,14 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
                 group.start("sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log")
         last_print = 0.0
         sim_done = fault is not None
+        cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
+        cpu_end: dict[str, float] = {}
         while not sim_done:
             executor.spin_once(timeout_sec=0.05)
+            if cpu0 is None and recorder.first_tick_wall is not None:
+                cpu0 = role_cpu(group)
+            if cpu0 is not None and group.exited_unreaped():
+                cpu_end.update(role_cpu(group))  # a node that just ended: read its CPU before poll() reaps it
             wall = time.monotonic() - wall0
             if in_process:
                 sim_done = any(getattr(n, "finished", False) for n in nodes)
@@ -242,8 +280,13 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
                 for role, code in group.dead():
                     if role == "sim" and code == 0:
                         sim_done = True
-                    else:
-                        fault = f"node '{role}' died (exit {code}): {group.last_line(role)}"
+                    elif fault is None:
+                        fault = f"node '{role}' {exit_text(code)} at sim time {recorder.sim_time:.2f} s" + (
+                            f": {group.last_line(role)}" if code is not None and code > 0 else "")
+                        if role != "sim" and group.procs.get("sim") is not None:
+                            # Record what the rest of the graph does about it (the sim's command timeout
+                            # bringing the arm to rest): the recording is the evidence of a safe stop.
+                            record_after_fault(executor, recorder, group)
                 if fault:
                     break
             if recorder.sim_time >= run.duration_s:
@@ -261,6 +304,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         rtf = None
         if recorder.first_tick_wall is not None and t_stop > recorder.first_tick_wall:
             rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_stop - recorder.first_tick_wall)
+        cpu_end.update(role_cpu(group))
+        cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
         t_end = time.monotonic() + 0.5  # let the last messages of the run reach the recorder
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
@@ -273,7 +318,48 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         rclpy.try_shutdown(context=context)
     if not quiet:
         print(progress_line(run, sim_t, wall), flush=True)
-    return {"fault": fault, "wall_s": wall, "sim_s": sim_t, "rtf": rtf, "recording": str(recorder.mcap_path)}
+    return {"fault": fault, "wall_s": wall, "sim_s": sim_t, "rtf": rtf, "recording": str(recorder.mcap_path),
+            "cpu": cpu}
+
+
+def role_cpu(group: "ProcessGroup") -> dict[str, float]:
+    """CPU seconds so far of every live node process, and of this process ('recorder': it runs the recorder;
+    in-process runs have all nodes there)."""
+    out = {"recorder": cpu_seconds()}
+    for role, p in group.procs.items():
+        c = cpu_seconds(p.pid) if p.returncode is None else None  # /proc still has an exited, unreaped child
+        if c is not None:
+            out[role] = c
+    return out
+
+
+def cpu_per_sim_second(before: dict | None, after: dict, sim_s: float) -> dict[str, float] | None:
+    """CPU seconds each process spent per sim second between two role_cpu() snapshots (None without both)."""
+    if before is None or sim_s <= 0:
+        return None
+    return {r: round((after[r] - before[r]) / sim_s, 4) for r in after if r in before}
+
+
+FAULT_RECORD_SIM_S = 1.0    # sim seconds recorded after a node died
+FAULT_RECORD_WALL_S = 15.0  # ... within this wall time (the sim first waits its lockstep_input_timeout_s)
+
+
+def exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
+    """Keep recording after a node died until the sim has run FAULT_RECORD_SIM_S further (or stopped)."""
+    t_fault = recorder.sim_time
+    deadline = time.monotonic() + FAULT_RECORD_WALL_S
+    sim = group.procs["sim"]
+    while time.monotonic() < deadline and sim.poll() is None and recorder.sim_time < t_fault + FAULT_RECORD_SIM_S:
+        executor.spin_once(timeout_sec=0.05)
 
 
 STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command"]
@@ -331,7 +417,10 @@ def parse_args(argv=None):
     src.add_argument("--bag", type=Path, help="a rosbag2 directory or .mcap file of your own")
     ap.add_argument("--base-topic", default="", help="the base-motion topic, when its type alone does not decide")
     ap.add_argument("--controller", choices=[*CONTROLLERS, "all"], default="all",
-                    help="control law (all = ik, dls, mpc)")
+                    help="control law (all = ik, dls, mpc, mpc_fixed_tm, oracle)")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="realisations per bundled scenario: the bundled bag plus N-1 bags generated with make_bags "
+                         "seeds 2..N (same sea state) into <out>/bags/ (default 1)")
     ap.add_argument("--duration", type=float, default=60.0, help="sim seconds per run (default 60)")
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "experiment", help="output directory")
@@ -344,7 +433,32 @@ def parse_args(argv=None):
         ap.error(f"--duration must be > 0 seconds, got {args.duration}")
     if args.warmup < 0 or args.warmup >= args.duration:
         ap.error(f"--warmup must be in [0, duration), got {args.warmup}")
+    if args.seeds < 1:
+        ap.error(f"--seeds must be >= 1, got {args.seeds}")
+    if args.seeds > 1 and args.bag is not None:
+        ap.error("--seeds generates other realisations of the bundled sea states; it does not apply to --bag")
     return args
+
+
+def seed_bags(scenario: str, seeds: int, duration_s: float, out: Path) -> list[tuple[int, Path]]:
+    """The bundled bag (make_bags seed 1) and bags of the same sea state from make_bags seeds 2..seeds.
+
+    Generated once into <out>/bags/seed<N>/<bag name> (reused if present: same seed -> same file), just long
+    enough for the run (duration + 5 s margin for the player's start-up and lookahead).
+    """
+    from usv_motion_player import make_bags
+
+    name = BAG_SCENARIO[scenario]
+    bags = [(1, SCENARIOS[scenario])]
+    for seed in range(2, seeds + 1):
+        path = out / "bags" / f"seed{seed}" / name
+        if not (path / "metadata.yaml").is_file():
+            s = seed + make_bags.SCENARIO_SEED_OFFSET[name]
+            print(f"generating {path} (make_bags seed {seed}: generator seed {s}, {duration_s + 5:.0f} s)", flush=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            make_bags.generate(make_bags.SCENARIOS[name], s, duration_s + 5.0, 100.0, path)
+        bags.append((seed, path))
+    return bags
 
 
 def plan_runs(args) -> list[Run]:
@@ -365,14 +479,19 @@ def plan_runs(args) -> list[Run]:
     base = args.domain_base if args.domain_base is not None else 100 + os.getpid() % 60
     runs = []
     for s, path in scenarios.items():
-        for c in controllers:
-            runs.append(Run(s, Path(path).resolve(), c, args.duration, args.mode, args.out / f"{s}_{c}",
-                            (base + len(runs)) % 232 + 1, args.base_topic))
+        bags = [(1, path)] if args.seeds == 1 or s not in BAG_SCENARIO else seed_bags(s, args.seeds, args.duration,
+                                                                                        args.out)
+        for seed, bag in bags:
+            suffix = "" if seed == 1 else f"_seed{seed}"
+            for c in controllers:
+                runs.append(Run(s, Path(bag).resolve(), c, args.duration, args.mode,
+                                args.out / f"{s}_{c}{suffix}", (base + len(runs)) % 232 + 1, args.base_topic, seed))
     return runs
 
 
 def evaluate(run: Run, result: dict, warmup: float) -> dict:
-    from arm_mpc_controller.evaluation.metrics import last_diag, read_recording, summarise, solve_times_ms
+    from arm_mpc_controller.evaluation.metrics import (last_diag, read_recording, saturated_command_pct, summarise,
+                                                       solve_times_ms)
 
     rec = read_recording(result["recording"])
     m = summarise(rec, warmup)
@@ -380,6 +499,8 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
     row = {
         "scenario": run.scenario,
         "controller": run.controller,
+        "seed": run.seed,
+        "bag": str(run.bag),
         "duration_s": run.duration_s,
         **{k: m[k] for k in ("mean_position_error_cm", "rms_position_error_cm", "max_position_error_cm",
                              "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg")},
@@ -390,14 +511,25 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "prediction_nrmse": last_diag(rec, run.controller_node, "prediction_nrmse"),
         "wall_s": result["wall_s"],
         "realtime_factor": result["rtf"],
+        # CPU seconds per sim second of each process over the run proper (robust to a loaded machine).
+        "cpu_s_per_sim_s": result.get("cpu"),
         "mode": run.mode,
         "warmup_s": warmup,
         "ticks_evaluated": m["ticks_evaluated"],
         "command_clamps": last_diag(rec, run.controller_node, "command_clamps"),
+        "saturated_command_pct": saturated_command_pct(rec, controller_u_max(run.controller_node), warmup),
         "fault": result["fault"],
         "recording": result["recording"],
     }
     return row
+
+
+def controller_u_max(node_name: str) -> list[float]:
+    """The joint velocity limits the run's controller was given (config/arm_mpc_controller.yaml)."""
+    import yaml
+
+    doc = yaml.safe_load((CONFIG / "arm_mpc_controller.yaml").read_text()) or {}
+    return doc[node_name]["ros__parameters"]["u_max"]
 
 
 def _terminate(signum, _frame):
@@ -424,7 +556,8 @@ def main(argv=None) -> int:
                 rows.append(evaluate(run, result, args.warmup))
                 from arm_mpc_controller.evaluation.metrics import read_recording
 
-                recs[(run.scenario, run.controller)] = read_recording(result["recording"])
+                if run.seed == 1:  # the figures show the bundled bag; other seeds enter the table only
+                    recs[(run.scenario, run.controller)] = read_recording(result["recording"])
             except ValueError as e:
                 faults.append(f"{run.name}: {e}")
         write_outputs(args, rows, recs)
@@ -452,7 +585,18 @@ def write_outputs(args, rows: list[dict], recs: dict) -> None:
 
     command = "python run_experiment.py " + " ".join(sys.argv[1:])
     (args.out / "summary.json").write_text(json.dumps([_json_safe(r) for r in rows], indent=2, allow_nan=False) + "\n")
-    (args.out / "summary.md").write_text(summary_markdown(rows, command))
+    md = summary_markdown(rows, command)
+    seeds = sorted({(r["scenario"], r.get("seed", 1), r.get("bag", "")) for r in rows if r.get("seed", 1) != 1})
+    if seeds:  # say which realisations the ± figures come from
+        from usv_motion_player.make_bags import SCENARIO_SEED_OFFSET
+
+        md += ("\n## Seeds\n\nEach scenario ran on the bundled bag (make_bags seed 1) and on these bags of the same "
+               "sea state, generated by `usv_motion_player.make_bags.generate` (generator seed = make_bags seed + the "
+               "scenario's offset):\n\n| scenario | make_bags seed | generator seed | bag |\n|---|---|---|---|\n")
+        for sc, seed, bag in seeds:
+            off = SCENARIO_SEED_OFFSET.get(BAG_SCENARIO.get(sc, ""), 0)
+            md += f"| {sc} | {seed} | {seed + off} | `{bag}` |\n"
+    (args.out / "summary.md").write_text(md)
     if recs:
         plot_attitude(recs, args.out / "fig3_attitude.png")
         plot_position(recs, args.out / "fig4_position.png")

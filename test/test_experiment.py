@@ -74,15 +74,20 @@ def test_lockstep_runs_are_deterministic(tmp_path):
     assert strip(a) == strip(b)
 
 
-def test_multi_process_run_and_nothing_left_behind(tmp_path):
-    out = tmp_path / "mp"
-    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "ik", "--duration", "2",
-                          "--warmup", "0.5", "--out", str(out), "--domain-base", str(_domain())],
-                         capture_output=True, text=True, timeout=240)
-    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
-    (row,) = json.loads((out / "summary.json").read_text())
-    assert row["controller"] == "ik" and row["realtime_factor"] > 0
-    assert _children_of_workspace(_domain() % 232 + 1) == []  # the run's domain: --domain-base + 0
+def test_multi_process_runs_are_deterministic_and_leave_nothing_behind(tmp_path):
+    rows = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "mpc", "--duration", "2",
+                              "--warmup", "0.5", "--out", str(out), "--domain-base", str(_domain())],
+                             capture_output=True, text=True, timeout=240)
+        assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+        (row,) = json.loads((out / "summary.json").read_text())
+        assert row["controller"] == "mpc" and row["realtime_factor"] > 0
+        assert _children_of_workspace(_domain() % 232 + 1) == []  # the run's domain: --domain-base + 0
+        rows.append({k: v for k, v in row.items() if k not in WALL_KEYS})
+    # Four processes and a recorder, scheduled however the OS likes: the same numbers to the last bit.
+    assert rows[0] == rows[1]
 
 
 def test_interrupted_run_leaves_no_process(tmp_path):

@@ -246,6 +246,13 @@ def test_realtime_mode_is_clock_master(ros, tmp_path):
         end = time.monotonic() + 0.6
         while time.monotonic() < end:
             h.ex.spin_once(timeout_sec=0.01)
+        # Stop the player, then let every message it sent arrive: /clock and the poses travel on different
+        # topics, so the newest clock may still be in flight when the newest pose has landed.
+        for timer in list(h.player.timers):
+            h.player.destroy_timer(timer)
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            h.ex.spin_once(timeout_sec=0.01)
         assert clocks and clocks == sorted(clocks)
         stamps = [ns for ns, _ in h.got["pose"]]
         assert stamps and max(stamps) <= clocks[-1]
