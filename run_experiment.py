@@ -362,18 +362,21 @@ def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
-STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command"]
+STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command",
+                  "/arm/reference_pose"]
 STARTUP_TIMEOUT_S = 90.0
 
 
 def wait_for_publishers(executor, recorder, group: "ProcessGroup", topics, timeout_s: float) -> str | None:
-    """Spin until the recorder has matched a publisher on each topic; a fault text if a node dies or time runs out."""
+    """Spin until the recorder's subscriptions are matched to a publisher on each topic (seen in the graph is not
+    enough: the match can lag, and the recording would miss the first ticks); a fault text if a node dies or
+    time runs out."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
         for role, code in group.dead():
             return f"node '{role}' died during start-up (exit {code}): {group.last_line(role)}"
-        missing = [t for t in topics if recorder.count_publishers(t) == 0]
+        missing = [t for t in topics if recorder.matched_publishers(t) == 0]
         if not missing:
             return None
     return f"start-up: no publisher on {', '.join(missing)} after {timeout_s:.0f} s"

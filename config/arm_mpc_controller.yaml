@@ -5,6 +5,7 @@
 
 
 
+
 mpc_node:
   ros__parameters:
     # Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + velocity feed-forw...
@@ -59,7 +60,7 @@ mpc_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
-    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of t...
     ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
@@ -121,7 +122,7 @@ mpc_node:
     base_timeout_s: 0.2
     # Wall period of the watchdog / timeout re-check [s]
     watchdog_period_s: 0.05
-    # Wall period of /diagnostics [s]
+    # Period of /diagnostics [s]: in sim time while ticks are answered (so a lockstep run's diagnostics...
     diagnostics_period_s: 1.0
     # Bag with the base motion the oracle reads the future from (controller oracle)
     oracle_bag_path: ""
@@ -184,7 +185,7 @@ ik_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
-    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of t...
     ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
@@ -246,7 +247,7 @@ ik_node:
     base_timeout_s: 0.2
     # Wall period of the watchdog / timeout re-check [s]
     watchdog_period_s: 0.05
-    # Wall period of /diagnostics [s]
+    # Period of /diagnostics [s]: in sim time while ticks are answered (so a lockstep run's diagnostics...
     diagnostics_period_s: 1.0
     # Bag with the base motion the oracle reads the future from (controller oracle)
     oracle_bag_path: ""
@@ -309,7 +310,7 @@ dls_node:
     ar_ridge: 1.0e-06
     # History needed before the first AR fit [s] (constant velocity until then)
     ar_min_fit_s: 2.0
-    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of the p...
+    # Base velocities over the horizon: twist (AR model of the measured twist) or pose (derivative of t...
     ar_velocity_model: "pose"
     # Circle centre in world [m]
     reference_center_world: [0.0, 0.0, 0.8]
@@ -371,7 +372,7 @@ dls_node:
     base_timeout_s: 0.2
     # Wall period of the watchdog / timeout re-check [s]
     watchdog_period_s: 0.05
-    # Wall period of /diagnostics [s]
+    # Period of /diagnostics [s]: in sim time while ticks are answered (so a lockstep run's diagnostics...
     diagnostics_period_s: 1.0
     # Bag with the base motion the oracle reads the future from (controller oracle)
     oracle_bag_path: ""

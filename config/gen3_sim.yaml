@@ -11,7 +11,7 @@ sim_node:
     lockstep_resend_s: 0.2
     # wall seconds to wait for a required input before proceeding without it (counted)
     lockstep_input_timeout_s: 5.0
-    # lockstep: tick 0 waits until /joint_states has this many subscribers (0: start at once; run_experiment sets 3)
+    # lockstep: tick 0 waits until /joint_states has this many subscribers and the end-effector pose one (0: start at once; run_experiment sets 3)
     lockstep_min_subscribers: 0
     # the same wait for tick 0, before any command was heard (the other nodes may still be starting)
     lockstep_startup_timeout_s: 60.0

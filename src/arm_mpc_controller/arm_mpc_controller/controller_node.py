@@ -150,7 +150,9 @@ PARAMS: dict[str, Param] = {
     "base_timeout_s": Param(0.2, "Base motion older than this (sim time of the tick; wall time in realtime) → "
                             "zero command [s]", positive),
     "watchdog_period_s": Param(0.05, "Wall period of the watchdog / timeout re-check [s]", positive),
-    "diagnostics_period_s": Param(1.0, "Wall period of /diagnostics [s]", positive),
+    "diagnostics_period_s": Param(1.0, "Period of /diagnostics [s]: in sim time while ticks are answered (so a "
+                                  "lockstep run's diagnostics are the same every run), in wall time while none is",
+                                  positive),
     # -- oracle ---------------------------------------------------------------------------------
     "oracle_bag_path": Param("", "Bag with the base motion the oracle reads the future from (controller oracle)"),
     "oracle_start_offset_s": Param(0.0, "The player's start_offset for that bag [s] (sim time 0 = bag-relative "
@@ -327,7 +329,9 @@ class ControllerNode(Node):
         # Wall-clock timers: in lockstep sim time stands still while the node waits.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v["watchdog_period_s"], self._on_watchdog, clock=steady)
-        self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics, clock=steady)
+        self.create_timer(v["diagnostics_period_s"], self._on_diagnostics_timer, clock=steady)
+        self._diag_period_ns = int(round(v["diagnostics_period_s"] * 1e9))
+        self._ticks_since_diag = 0
         self.get_logger().info(
             f"controller '{cfg.kind}' in {v['mode']} mode, t_c={v['t_c']} s, N_p={v['N_p']}, N_c={v['N_c']}"
             + (" — ORACLE: reads the future base motion from the bag (not realisable)" if cfg.kind == "oracle"
@@ -558,6 +562,9 @@ class ControllerNode(Node):
         self.counts["saturated_ticks"] += bool(np.any(np.abs(out.u) >= self.controller.u_max * (1.0 - 1e-3)))
         self._solve_ms.append(out.info.get("solve_time_ms", 0.0))
         self._solve_hist.add(out.info.get("solve_time_ms", 0.0))
+        self._ticks_since_diag += 1
+        if k % self._diag_period_ns == 0:
+            self._publish_diagnostics()
         self._publish_tick(k, out.u, out.p_ref_world, out.R_ref_world)
 
     def _halt_publish(self, k: int, reason: int):
@@ -601,6 +608,12 @@ class ControllerNode(Node):
             self.pub_fwd.publish(fwd)
         if ref is not None:
             self.pub_ref.publish(ref)
+
+    def _on_diagnostics_timer(self):
+        # Only while no tick is answered (waiting, halted, the sim gone): the sim-time schedule covers the rest.
+        if self._ticks_since_diag == 0:
+            self._publish_diagnostics()
+        self._ticks_since_diag = 0
 
     def _publish_diagnostics(self):
         info = self._last_info

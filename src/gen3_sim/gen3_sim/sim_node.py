@@ -46,7 +46,7 @@ PARAMS: dict[str, nu.Param] = {
     "lockstep_input_timeout_s": P(5.0, "wall seconds to wait for a required input before proceeding without it "
                                   "(counted)", nu.positive),
     "lockstep_min_subscribers": P(0, "lockstep: tick 0 waits until /joint_states has this many subscribers "
-                                  "(0: start at once)", lambda v: None if isinstance(v, int) and v >= 0
+                                  "and the end-effector pose one (0: start at once)", lambda v: None if isinstance(v, int) and v >= 0
                                   else "an integer >= 0"),
     "lockstep_startup_timeout_s": P(60.0, "the same wait for tick 0, before any command was heard (the other "
                                     "nodes may still be starting)", nu.positive),
@@ -353,7 +353,10 @@ class SimNode(Node):
         if not self.lockstep or self.done:
             return
         if not self._started:
-            if self.pub_js.get_subscription_count() < self.p["lockstep_min_subscribers"]:
+            # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
+            # must be matched too, or a recording would miss the first ticks.
+            if (self.pub_js.get_subscription_count() < self.p["lockstep_min_subscribers"]
+                    or self.pub_ee.get_subscription_count() < 1):
                 self._wall_progress = self._wall_resend = time.monotonic()
                 return
             self._started = True

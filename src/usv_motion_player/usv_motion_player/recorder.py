@@ -76,6 +76,11 @@ class Recorder(Node):
 
         self._subs[topic] = self.create_subscription(cls, topic, on_msg, reliable_qos(), raw=True)
 
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers matched to this recorder's own subscription (discovery alone is not a match yet)."""
+        sub = self._subs.get(topic)
+        return sub.get_publisher_count() if sub is not None else 0
+
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic not in self._subs and types and topic not in ("/rosout", "/parameter_events"):
