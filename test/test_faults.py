@@ -39,8 +39,6 @@ def test_controller_killed_arm_comes_to_rest_and_experiment_fails(tmp_path):
     _safe(r)
 
 
-@pytest.mark.skip(reason="known bug, issue 7 left open: about 1 run in 3 the MPC keeps counting stale T_m after "
-                         "the observer restarts instead of waiting for the fresh estimates")
 def test_observer_killed_and_restarted_mpc_goes_on_flags_and_recovers(tmp_path):
     r = ft.scenario_observer_restarted(tmp_path, _domain(1))
     assert r["sim_finished"] and all(r["alive"].values()), r
