@@ -224,36 +224,13 @@ def make_relay(src: str, dst: str, drop: float, max_delay_s: float, seed: int = 
 def write_base_bag(path: Path, duration_s: float = 4.0, rate: float = 100.0, nan_at=(), backwards_at=(),
                    seed: int = 5) -> Path:
     """A PoseStamped + TwistStamped + AccelStamped base-motion bag of the open sea, with NaN positions at the
-    indices ``nan_at`` and stamps 5 periods back at ``backwards_at`` (written in that wrong order)."""
-    from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
-    from usv_motion_player.bag_io import BagWriter
-    from usv_motion_player.make_bags import SCENARIOS
-    from usv_motion_player.waves import motion, synthesise_components
+    indices ``nan_at`` and stamps going back at ``backwards_at`` (usv_motion_player's own test bag builder)."""
+    pkg_tests = str(Path(__file__).resolve().parents[1] / "src" / "usv_motion_player" / "test")
+    if pkg_tests not in sys.path:
+        sys.path.insert(0, pkg_tests)
+    from helpers import truth, write_pose_bag
 
-    t = np.arange(int(duration_s * rate)) / rate
-    m = motion(synthesise_components(SCENARIOS["open_sea_ss3"], seed), t)
-    t0, dt = 1_700_000_000 * 10**9, int(1e9 / rate)
-    with BagWriter(path) as w:
-        for i in range(t.size):
-            ns = t0 + i * dt - (5 * dt if i in backwards_at else 0)
-            ps = PoseStamped()
-            ps.header.frame_id = "world"
-            ps.header.stamp.sec, ps.header.stamp.nanosec = divmod(ns, 10**9)
-            x = m.p[i].tolist()
-            if i in nan_at:
-                x[0] = float("nan")
-            ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = x
-            o = ps.pose.orientation
-            o.x, o.y, o.z, o.w = m.quat[i].tolist()
-            tw, ac = TwistStamped(), AccelStamped()
-            tw.header = ac.header = ps.header
-            tw.twist.linear.x, tw.twist.linear.y, tw.twist.linear.z = m.v_body[i].tolist()
-            tw.twist.angular.x, tw.twist.angular.y, tw.twist.angular.z = m.w_body[i].tolist()
-            ac.accel.linear.x, ac.accel.linear.y, ac.accel.linear.z = m.a_body[i].tolist()
-            ac.accel.angular.x, ac.accel.angular.y, ac.accel.angular.z = m.dw_body[i].tolist()
-            w.write("/usv/pose", ns, ps)
-            w.write("/usv/twist", ns, tw)
-            w.write("/usv/accel", ns, ac)
+    write_pose_bag(path, truth(duration_s, rate, seed), rate, nan_at=nan_at, backwards_at=backwards_at)
     return path
 
 
