@@ -254,10 +254,12 @@ class Recording:
 
         self.path = Path(path)
         self.msgs: dict[str, list] = {}
+        self.log_ns: dict[str, list] = {}  # the recorder's sim time when each message arrived
         reader = BagReader(self.path)
         wanted = [t for t in (*self.FLOAT_TOPICS, "/diagnostics") if t in reader.topics]
-        for topic, msg, _t in reader.messages(wanted):
+        for topic, msg, t in reader.messages(wanted):
             self.msgs.setdefault(topic, []).append(msg)
+            self.log_ns.setdefault(topic, []).append(t)
 
     def joint(self, topic: str, field: str):
         """(t [s], (N, 7)) of a JointState topic's field, by joint name, in arrival order."""
@@ -449,8 +451,12 @@ def scenario_observer_restarted(out: Path, domain: int, after_resume_s: float = 
     t_tm, _ = rec.joint("/uncertainty_observer/time_constants", "position")
     t_cmd, u = rec.commands()
     ticks = np.round(np.unique(t_cmd) / 0.01).astype(int)
-    after = t_tm[t_tm > t_restart]
-    resumed_at = float(after.min()) if after.size else None
+    # The new observer is back when it publishes T_m for the current tick. Right after its start-up it works
+    # through a backlog of joint states, and its T_m for ticks the MPC already answered arrive too late to use:
+    # it is back once a T_m arrives within two control periods of its stamp.
+    arrival = np.array(rec.log_ns.get("/uncertainty_observer/time_constants", []), dtype=float) / 1e9
+    timely = (t_tm > t_restart) & (arrival - t_tm <= 0.02 + 1e-9)
+    resumed_at = float(t_tm[timely].min()) if timely.any() else None
     ctl = rec.diags("mpc_node")
     stale = [(d[0], _diag_num(d, "T_m_stale_ticks"), d[1]) for d in ctl]
     flagged = any(s > 0 and lvl >= 1 for _, s, lvl in stale)
