@@ -91,6 +91,10 @@ def improvement_lines(runs: list[dict]) -> list[str]:
             for key, name in (("mean_position_error_cm", "position"), ("mean_attitude_error_deg", "attitude")):
                 m = statistics.fmean(r[key] for r in by["mpc"])
                 b = statistics.fmean(r[key] for r in by[base])
-                parts.append(f"{name} {100.0 * (1.0 - m / b):+.0f} %" if b > 0 else f"{name} n/a")
-            out.append(f"- {s}: MPC vs {base.upper()}: error lower by " + ", ".join(parts))
+                if b <= 0:
+                    parts.append(f"{name} n/a")
+                    continue
+                change = 100.0 * (1.0 - m / b)
+                parts.append(f"{name} {abs(change):.0f} % {'lower' if change >= 0 else 'higher'}")
+            out.append(f"- {s}: MPC's mean error against {base.upper()}'s: " + ", ".join(parts))
     return out
