@@ -31,9 +31,8 @@ for pkg in ("gen3_sim", "arm_mpc_controller"):
 import numpy as np  # noqa: E402
 
 from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC, so3_log  # noqa: E402
-from gen3_sim.model import load_gen3_model  # noqa: E402
+from gen3_sim.model import Q_HOME, load_gen3_model  # noqa: E402
 
-Q_HOME = np.array([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973])
 BASE_OFFSET = np.array([0.0, 0.0, 0.3])
 
 

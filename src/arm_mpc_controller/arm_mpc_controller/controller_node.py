@@ -24,7 +24,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from gen3_sim.model import ACCELERATION_LIMITS
+from gen3_sim.model import ACCELERATION_LIMITS, Q_HOME
 from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, declare, diagnostic_array, each, non_negative,
                                  ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
 
@@ -116,7 +116,7 @@ PARAMS: dict[str, Param] = {
     "base_offset_xyz": Param([0.0, 0.0, 0.3], "base_link position in the usv frame [m] (same as the sim)", _vec3),
     "base_offset_rpy": Param([0.0, 0.0, 0.0], "base_link roll-pitch-yaw in the usv frame [rad]", _vec3),
     # -- baselines ------------------------------------------------------------------------------
-    "posture_q": Param([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973],
+    "posture_q": Param(list(Q_HOME),
                        "Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to "
                        "(joint_1 turns with the circle when the yaw follows it) [rad]", _list_finite(7)),
     "posture_gain": Param(1.0, "Gain of that null-space posture task [1/s]; 0 = none (the redundancy then "

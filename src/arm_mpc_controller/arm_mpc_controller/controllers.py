@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gen3_sim.model import Q_HOME
+
 from .mpc import MPC, MPCParams, fallback_command
 from .predictor import OraclePredictor, PredictorParams, make_predictor
 from .reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
@@ -42,7 +44,7 @@ class ControllerConfig:
     # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
     # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
     # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.
-    posture_q: tuple = (2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973)
+    posture_q: tuple = tuple(Q_HOME)
     posture_gain: float = 1.0
     ik: dict = field(default_factory=dict)    # keyword arguments of JacobianTransposeIK
     dls: dict = field(default_factory=dict)   # keyword arguments of DampedLeastSquaresIK

@@ -5,9 +5,8 @@ import pytest
 
 from arm_mpc_controller.baselines import DampedLeastSquaresIK, JacobianTransposeIK, pose_error, scale_to_limits
 from arm_mpc_controller.mpc import LagJointPlant, so3_log
-from gen3_sim.model import load_gen3_model
+from gen3_sim.model import Q_HOME, load_gen3_model
 
-Q_HOME = np.array([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973])
 T_NOM = np.full(7, 0.05)
 T_C = 0.01
 

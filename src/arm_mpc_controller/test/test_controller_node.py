@@ -18,7 +18,9 @@ from gen3_sim.node_utils import ParameterError, ns_to_stamp, reliable_qos, stamp
 
 pytestmark = pytest.mark.integration
 
-Q_HOME = [2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973]
+from gen3_sim.model import Q_HOME as MODEL_Q_HOME  # noqa: E402
+
+Q_HOME = list(MODEL_Q_HOME)
 NAMES = [f"joint_{i}" for i in range(1, 8)]
 TC_NS = 10_000_000
 

@@ -6,9 +6,8 @@ import pytest
 from arm_mpc_controller.controllers import KINDS, Controller, ControllerConfig
 from arm_mpc_controller.mpc import LagJointPlant, MPCParams
 from arm_mpc_controller.reference import matrix_to_quat, pose_errors, rotvec_to_quat, so3_exp
-from gen3_sim.model import load_gen3_model
+from gen3_sim.model import Q_HOME, load_gen3_model
 
-Q_HOME = np.array([2.493, -1.428, -1.642, 1.632, -1.432, -1.65, -0.973])
 T_C = 0.01
 
 
