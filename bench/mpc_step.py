@@ -30,7 +30,8 @@ for pkg in ("gen3_sim", "arm_mpc_controller"):
 
 import numpy as np  # noqa: E402
 
-from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC, so3_log  # noqa: E402
+from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC  # noqa: E402
+from arm_mpc_controller.reference import so3_log  # noqa: E402
 from gen3_sim.model import Q_HOME, load_gen3_model  # noqa: E402
 
 BASE_OFFSET = np.array([0.0, 0.0, 0.3])

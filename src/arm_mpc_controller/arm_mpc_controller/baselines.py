@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mpc import so3_log
+from .reference import so3_log
 
 # Defaults from the procedure in the module docstring.
 JT_GAIN_POS = 50.0  # [1/(s m^2)]: Jᵀ's position rows are in m, so u = Jᵀ K e is in rad/s

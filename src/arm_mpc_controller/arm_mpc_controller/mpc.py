@@ -185,33 +185,6 @@ def fallback_command(u_prev, target, u_max, du_max) -> np.ndarray:
     return np.minimum(np.maximum(u, -u_max), u_max)
 
 
-def so3_log(R) -> np.ndarray:
-    """Rotation vector(s) of rotation matrix(es) R (..., 3, 3) -> (..., 3); exact near 0 and near pi.
-
-    Vectorised so a whole horizon of references (log(R_ref(k) R_0ᵀ)) costs one call.
-    """
-    R = np.asarray(R, dtype=float)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos)
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    sin = np.sin(theta)
-    small = theta < 1e-6
-    # theta / (2 sin theta), with its series near 0 (avoids 0/0).
-    scale = np.where(small, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
-    out = scale[..., None] * w
-    near_pi = theta > np.pi - 1e-3
-    if np.any(near_pi):
-        # There w -> 0 carries no axis: use (R + Rᵀ)/2 - cos I = (1 - cos) a aᵀ and the sign of w.
-        Rp = R[near_pi]
-        S = (Rp + np.swapaxes(Rp, -1, -2)) / 2.0 - cos[near_pi][..., None, None] * np.eye(3)
-        j = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
-        col = np.take_along_axis(S, j[:, None, None], axis=-1)[..., 0]
-        axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
-        sign = np.where(np.sum(axis * w[near_pi], axis=-1) < 0, -1.0, 1.0)
-        out[near_pi] = (sign * theta[near_pi])[:, None] * axis
-    return out
-
-
 class MPC:
     """The condensed MPC with OSQP set up once and updated in place every period."""
 

@@ -103,3 +103,18 @@ def test_bad_reference_parameters_are_refused():
         ReferenceParams(period=0.0)
     with pytest.raises(ValueError, match="compensate"):
         ReferenceParams(compensate="none")
+
+
+def test_batched_so3_log_matches_the_single_matrix_form_near_0_and_pi():
+    # The MPC takes the log of N_p matrices at once: the batch must pick the same Shepperd branch as the single form.
+    rng = np.random.default_rng(3)
+    r = rng.normal(size=(400, 3))
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, np.pi, 300), np.full(50, np.pi - 1e-7), np.full(50, 1e-9)])
+    R = np.stack([so3_exp(a * ri) for a, ri in zip(angles, r)])
+    batch = so3_log(R)
+    single = np.stack([so3_log(Ri) for Ri in R])
+    # rotation vectors near pi may flip sign as a whole; compare the rotations they stand for
+    for b, s, Ri in zip(batch, single, R):
+        assert np.allclose(so3_exp(b), Ri, atol=1e-6)
+        assert np.allclose(b, s, atol=1e-9) or np.isclose(np.linalg.norm(b), np.pi, atol=1e-6)
