@@ -223,6 +223,7 @@ class MPC:
         self._lo = np.concatenate([-np.tile(self.du_max, Nc), np.zeros(nz)])
         self._hi = np.concatenate([np.tile(self.du_max, Nc), np.zeros(nz)])
         self._solver: osqp.OSQP | None = None
+        self._ext = None  # the compiled solver inside self._solver (see solve)
         # Fallback state: last accepted plan and how many periods old it is.
         self._plan: np.ndarray | None = None  # (Nc, n)
         self._plan_age = 0
@@ -271,16 +272,17 @@ class MPC:
         # Hessian: H[(c,i),(d,j)] = W_x[i,j] Σ_k Pd[i,k,c] Pd[j,k,d] + (same for v), W = Jᵀ Q J.
         Wx = (J.T * self._Qx) @ J
         Wv = (J.T * self._Qv) @ J
-        Ad = Pd.transpose(1, 0, 2).reshape(Np, n * Nc)  # (k, (i,c))
-        Av = Pv.transpose(1, 0, 2).reshape(Np, n * Nc)
-        H = (Ad.T @ Ad).reshape(n, Nc, n, Nc) * Wx[:, None, :, None]  # indexed [i, c, j, d]
-        H += (Av.T @ Av).reshape(n, Nc, n, Nc) * Wv[:, None, :, None]
+        AdT = Pd.transpose(0, 2, 1).reshape(n * Nc, Np)  # ((i,c), k), contiguous: BLAS's fast layout
+        AvT = Pv.transpose(0, 2, 1).reshape(n * Nc, Np)
+        H = (AdT @ AdT.T).reshape(n, Nc, n, Nc) * Wx[:, None, :, None]  # indexed [i, c, j, d]
+        H += (AvT @ AvT.T).reshape(n, Nc, n, Nc) * Wv[:, None, :, None]
         # Gather the upper triangle straight from [i, c, j, d] order and add the constant R / R_u blocks.
         Px = H.reshape(-1)[self._triu_from_H] + self._Px_const
         gx = (e_x * self._Qx) @ J  # (Np, n)
         gv = (e_v * self._Qv) @ J
-        g = np.einsum("ikc,ki->ci", Pd, gx) + np.einsum("ikc,ki->ci", Pv, gv)
-        g += self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :]
+        # g[c, i] = Σ_k Pd[i, k, c] gx[k, i] + (the same for v): one batched product per joint
+        g = (np.matmul(gx.T[:, None, :], Pd) + np.matmul(gv.T[:, None, :], Pv))[:, 0, :].T
+        g = g + self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :]
         lo = self._lo.copy()
         hi = self._hi.copy()
         lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
@@ -326,18 +328,29 @@ class MPC:
                 P_csc = sp.csc_matrix((Px, self._triu_rows, self._P_indptr), shape=(self._prob.nz, self._prob.nz))
                 solver.setup(P_csc, q, self._prob.A, lo, hi, **_osqp_settings(self.params))
                 self._solver = solver
-            else:
+                # The compiled solver under the Python wrapper: OSQP.update/solve add ~30 us a period of
+                # bookkeeping we do not use (a derivative cache, an info namespace, clipping l/u to OSQP_INFTY,
+                # which our finite bounds never reach). Same object, same calls; the wrapper is osqp==1.1.3's.
+                self._ext = getattr(solver, "_solver", None)
+            elif self._ext is not None:
                 # OSQP warm-starts from its last iterate (warm_starting=True). Measured on the bench sequence:
                 # median 5 iterations, against 10 when starting from the plan shifted by one period.
+                self._ext.update_data_vec(q=q, l=lo, u=hi)
+                self._ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+            else:
                 self._solver.update(Px=Px, q=q, l=lo, u=hi)
-            res = self._solver.solve(raise_error=False)
-        except (osqp.OSQPException, ValueError) as e:  # OSQP refused the data: answer safely, say why
+            if self._ext is not None:
+                self._ext.solve()
+                info, z = self._ext.info, self._ext.solution.x
+            else:
+                res = self._solver.solve(raise_error=False)
+                info, z = res.info, res.x
+        except (osqp.OSQPException, ValueError, RuntimeError) as e:  # OSQP refused the data: answer safely
             return self._fallback(u_prev, f"solver error: {type(e).__name__} {e.args}", t0)
         self.solves += 1
-        status = _ACCEPTED.get(res.info.status)
-        z = res.x
+        status = _ACCEPTED.get(info.status)
         if status is None or z is None or not np.all(np.isfinite(z)):
-            return self._fallback(u_prev, f"solver: {res.info.status}", t0, res.info)
+            return self._fallback(u_prev, f"solver: {info.status}", t0, info)
         du = z.reshape(Nc, n)
         seq = np.minimum(np.maximum(u_prev + np.cumsum(du, axis=0), -self.u_max), self.u_max)
         u_cmd = fallback_command(u_prev, seq[0], self.u_max, self.du_max)  # the last guard
@@ -351,7 +364,7 @@ class MPC:
         self.consecutive_failures = 0
         self._last_u = u_cmd.copy()
         self.last_status = status
-        return MPCResult(u=u_cmd, status=status, iterations=int(res.info.iter), solve_time_s=res.info.run_time,
+        return MPCResult(u=u_cmd, status=status, iterations=int(info.iter), solve_time_s=info.run_time,
                          active_constraints=active, u_sequence=seq, total_time_s=time.perf_counter() - t0,
                          clipped=clipped)
 

@@ -266,3 +266,22 @@ def test_wrong_shapes_and_params_raise_clear_errors(model):
         MPC(7, MPCParams(u_max=(1.0, 2.0)))
     with pytest.raises(ValueError, match="unknown parameter"):
         MPCParams.from_dict({"N_p": 20, "Np": 3})
+
+
+def test_compiled_solver_calls_match_the_public_osqp_api(model):
+    # MPC.solve talks to OSQP's compiled solver directly (cheaper); the public wrapper is its fallback if a
+    # future osqp hides it. Both paths must give the same plans, period after period.
+    prm = params(model)
+    fast, plain = MPC(7, prm), MPC(7, prm)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_NOM)
+    u_prev = np.zeros(7)
+    for k in range(30):
+        p, R, J = model.fk_jacobian(plant.q)
+        args = (J, np.r_[p, 0, 0, 0], plant.qd, T_NOM, horizon(moving_reference, k * T_C, R, prm.N_p), u_prev)
+        a = fast.solve(*args)
+        plain._ext = None  # set after the first solve: the wrapper's update/solve from then on
+        b = plain.solve(*args)
+        assert fast._ext is not None and a.status == b.status == "solved" and a.iterations == b.iterations
+        assert np.array_equal(a.u_sequence, b.u_sequence)
+        plant.step(a.u, T_C)
+        u_prev = a.u
