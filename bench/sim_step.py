@@ -27,6 +27,7 @@ from gen3_sim import node_utils as nu
 
 def make():
     import rclpy
+    from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
     n = rclpy.create_node("bench_ctl")
@@ -43,6 +44,8 @@ def make():
             pub.publish(c)
 
     n.create_subscription(JointState, "/joint_states", on_js, nu.reliable_qos())
+    # sim_node's start-up barrier also waits for a reader of the true end-effector pose (the recorder's role)
+    n.create_subscription(PoseStamped, "/arm/end_effector_pose", lambda m: None, nu.reliable_qos())
     return n
 
 
@@ -73,6 +76,7 @@ def bench_core(seconds: float) -> float:
 
 def bench_node(seconds: float, second_process: bool) -> float:
     import rclpy
+    from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
     from gen3_sim import node_utils as nu
@@ -97,6 +101,8 @@ def bench_node(seconds: float, second_process: bool) -> float:
                     pub.publish(c)
 
             ctl.create_subscription(JointState, "/joint_states", on_js, nu.reliable_qos())
+            # the start-up barrier also waits for a reader of the true end-effector pose (the recorder's role)
+            ctl.create_subscription(PoseStamped, "/arm/end_effector_pose", lambda m: None, nu.reliable_qos())
             nodes.append(ctl)
         ex = nu.make_executor()
         for n in nodes:

@@ -1,0 +1,52 @@
+"""The benchmark scripts still run and print what the README quotes (tiny sizes: behaviour, not figures).
+
+A bench that breaks silently (sim_step.py once waited forever on a start-up barrier it did not satisfy) leaves
+the README quoting numbers nobody can reproduce; these runs catch that. Figures themselves are not asserted.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_bench(name, *args, timeout=240):
+    env = dict(os.environ)
+    # each bench its own domain, apart from the suite's (conftest) and from the others
+    env["ROS_DOMAIN_ID"] = str((int(env.get("ROS_DOMAIN_ID", "0")) + 17 + len(name)) % 200 + 1)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / name), *args, "--json"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=timeout)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout)
+
+
+def test_sim_step_bench_measures_core_and_both_node_setups():
+    r = run_bench("sim_step.py", "--seconds", "0.3")
+    for key in ("core_steps_per_cpu_s", "node_one_process_steps_per_s", "node_two_processes_steps_per_s"):
+        assert r[key] > 0, key
+
+
+def test_mpc_step_bench_prints_the_issue_keys():
+    r = run_bench("mpc_step.py", "--steps", "100")
+    assert set(r) >= {"mpc_step_p50_ms", "mpc_step_p99_ms", "naive_step_p50_ms", "speedup"}
+    assert r["mpc_step_p50_ms"] > 0 and r["speedup"] > 0
+    assert r["mpc_statuses"] == {"solved": 100}
+
+
+def test_observer_bench_scores_a_short_run():
+    r = run_bench("observer_tm.py", "--duration", "3")
+    assert 0 <= r["median_error_pct"] < 100
+
+
+@pytest.mark.parametrize("bag", ["open_sea_ss3"])
+def test_predictor_bench_scores_the_three_predictors(bag):
+    r = run_bench("predictor.py", "--bags", str(ROOT / "bags" / bag), "--no-nbp", "--duration", "5",
+                  "--warmup", "5", "--stride", "5")
+    scored = r["results"][bag]
+    for name in ("ar", "hold", "cv"):
+        assert scored[name]["predictions"] > 0 and len(scored[name]["pose"]["position"]) == 4
