@@ -204,6 +204,7 @@ class ArmOnMovingBase:
         self._dt_Kp = self.dt * self.Kp
         self._dt_Ki = self.dt * self.Ki
         self._diag = np.diag_indices(self.n)
+        self._lower = np.tril_indices(self.n, -1)  # np.tril_indices costs ~15 us a call: once, here
         self._zeros = np.zeros(self.n)
         self._no_flags = np.zeros(self.n, dtype=bool)
 
@@ -272,9 +273,9 @@ class ArmOnMovingBase:
         v_cmd = np.asarray(v_cmd, dtype=float)
         v_ref = np.clip(v_cmd, -self.vel_lim, self.vel_lim)
         vel_clamped = v_ref != v_cmd
-        with np.errstate(invalid="ignore"):
-            hi = (self.upper - self.q) / self.soft_limit_time  # +inf for continuous joints
-            lo = (self.lower - self.q) / self.soft_limit_time
+        # +inf / -inf for continuous joints (q is finite: no inf - inf, so no errstate needed on the hot path)
+        hi = (self.upper - self.q) / self.soft_limit_time
+        lo = (self.lower - self.q) / self.soft_limit_time
         hi = np.maximum(hi, 0.0)
         lo = np.minimum(lo, 0.0)
         v2 = np.minimum(np.maximum(v_ref, lo), hi)
@@ -289,7 +290,7 @@ class ArmOnMovingBase:
         # One Pinocchio configuration for the three passes (crba, rnea, gravity): the sim's hot path.
         q_pin = self.gm.pin_q(self.q)
         M = pin.crba(self.gm.model, self.fixd, q_pin).copy()
-        lower = np.tril_indices(n, -1)
+        lower = self._lower
         M[lower] = M.T[lower]  # crba fills the upper triangle; the same values as mass_matrix()'s triu sum
         M[self._diag] += self.armature
         p_b, R_b, v6, a6 = self.base_link_motion(base)

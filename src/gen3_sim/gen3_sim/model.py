@@ -74,6 +74,8 @@ class Gen3Model:
         self.n = len(joints)
         self.continuous = np.array([j.nq == 2 for j in joints])
         self._idx_q = np.array([j.idx_q for j in joints])
+        rev, con = np.flatnonzero(~self.continuous), np.flatnonzero(self.continuous)
+        self._pin_index = (rev, con, self._idx_q[rev], self._idx_q[con])
         # Limits, as the URDF states them; continuous joints have none (+-inf).
         lo = self.model.lowerPositionLimit
         hi = self.model.upperPositionLimit
@@ -90,10 +92,11 @@ class Gen3Model:
         """7 joint angles -> Pinocchio configuration (cos/sin pairs for continuous joints)."""
         q = np.asarray(q, dtype=float)
         out = np.empty(self.model.nq)
-        c = self.continuous
-        out[self._idx_q[~c]] = q[~c]
-        out[self._idx_q[c]] = np.cos(q[c])
-        out[self._idx_q[c] + 1] = np.sin(q[c])
+        rev, con, at_rev, at_cos = self._pin_index  # integer index arrays: cheaper than boolean masks
+        out[at_rev] = q[rev]
+        qc = q[con]
+        out[at_cos] = np.cos(qc)
+        out[at_cos + 1] = np.sin(qc)
         return out
 
     def angles(self, q_pin: np.ndarray) -> np.ndarray:
