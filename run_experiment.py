@@ -113,6 +113,15 @@ class Run:
         return CONTROLLER_EXE[self.controller]
 
 
+def sim_control_joint_states_topic() -> str:
+    """The sim's control-rate joint-state topic (config/gen3_sim.yaml; '' = none): the orchestrator wires the
+    controllers to it, as a launch file would remap them."""
+    import yaml
+
+    return str(yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"]
+               .get("control_joint_states_topic", ""))
+
+
 def run_overrides(run: Run) -> dict:
     """Per-run parameters on top of config/*.yaml: the bag, the duration, the mode and the control law."""
     # The sim, the controller and the recorder subscribe to the base motion: the player starts when all three listen.
@@ -120,6 +129,8 @@ def run_overrides(run: Run) -> dict:
     if run.base_topic:
         player["base_topic"] = run.base_topic
     controller = {"controller": run.controller, "mode": run.mode}
+    if sim_control_joint_states_topic():
+        controller["joint_states_topic"] = sim_control_joint_states_topic()  # one joint state per tick
     if run.controller == "oracle":
         controller["oracle_bag_path"] = str(run.bag)
         if run.base_topic:

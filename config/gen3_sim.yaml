@@ -69,6 +69,8 @@ sim_node:
     command_topic: /arm/joint_velocity_command
     # joint states output
     joint_states_topic: /joint_states
+    # the joint state of each control tick again, for the controllers (they need one per tick; see README "Design decisions")
+    control_joint_states_topic: /joint_states/control_rate
     # true end-effector pose in world output
     ee_pose_topic: /arm/end_effector_pose
     # true T_m output (JointState, frame 'T_m')

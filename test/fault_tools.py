@@ -74,6 +74,8 @@ class Graph:
         ov["player"].update(bag_path=str(bag), mode=mode, duration_s=duration_s + 1.0, min_subscribers=3)
         ov["sim"].update(mode=mode, duration_s=duration_s, base_motion_source="topics", lockstep_min_subscribers=3)
         ov["controller"].update(controller=controller, mode=mode)
+        if rexp.sim_control_joint_states_topic():  # wired as run_experiment.py wires it
+            ov["controller"]["joint_states_topic"] = rexp.sim_control_joint_states_topic()
         for role, vals in (overrides or {}).items():
             ov[role].update(vals)
         self.params = self.out / "run_params.yaml"
@@ -512,11 +514,15 @@ def scenario_player_stopped(out: Path, domain: int, duration_s: float = 5.0) -> 
 
 def scenario_lossy_joint_states(out: Path, domain: int, duration_s: float = 3.0, drop: float = 0.10,
                                 t_c: float = 0.01) -> dict:
-    """The sim publishes on /sim/joint_states; a relay drops 10 % and delays the rest by up to 2 t_c (wall)."""
+    """The sim publishes on /sim/joint_states; a relay drops 10 % and delays the rest by up to 2 t_c (wall).
+
+    The controller reads the lossy full-rate /joint_states too (no control-rate copy), so both the observer and
+    the controller see the loss."""
     relay = make_relay("/sim/joint_states", "/joint_states", drop, 2 * t_c)
     g = Graph(out, domain, "mpc", duration_s=duration_s,
               overrides={"sim": {"joint_states_topic": "/sim/joint_states", "lockstep_resend_s": 0.05,
-                                 "lockstep_min_subscribers": 1}})
+                                 "lockstep_min_subscribers": 1, "control_joint_states_topic": ""},
+                         "controller": {"joint_states_topic": "/joint_states"}})
     try:
         g.start(extra_nodes=[relay])
         sim_ok = g.run_to_end(120)

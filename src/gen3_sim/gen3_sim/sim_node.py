@@ -45,8 +45,9 @@ PARAMS: dict[str, nu.Param] = {
                            "are re-published (a late joiner then answers)", nu.positive),
     "lockstep_input_timeout_s": P(5.0, "wall seconds to wait for a required input before proceeding without it "
                                   "(counted)", nu.positive),
-    "lockstep_min_subscribers": P(0, "lockstep: tick 0 waits until /joint_states has this many subscribers "
-                                  "and the end-effector pose one (0: start at once)", lambda v: None if isinstance(v, int) and v >= 0
+    "lockstep_min_subscribers": P(0, "lockstep: tick 0 waits until /joint_states and the control-rate topic "
+                                  "have this many subscribers together, and the end-effector pose one (0: start "
+                                  "at once)", lambda v: None if isinstance(v, int) and v >= 0
                                   else "an integer >= 0"),
     "lockstep_startup_timeout_s": P(60.0, "the same wait for tick 0, before any command was heard (the other "
                                     "nodes may still be starting)", nu.positive),
@@ -84,6 +85,8 @@ PARAMS: dict[str, nu.Param] = {
     "accel_topic": P("/usv/accel", "base body acceleration input (AccelStamped, usv)"),
     "command_topic": P("/arm/joint_velocity_command", "joint velocity command input (JointState name+velocity)"),
     "joint_states_topic": P("/joint_states", "joint states output"),
+    "control_joint_states_topic": P("", "if set, the joint state of each control tick is also published here (a "
+                                        "100 Hz stream for the controllers; '' = none)"),
     "ee_pose_topic": P("/arm/end_effector_pose", "true end-effector pose in world output"),
     "true_time_constants_topic": P("/gen3_sim/true_time_constants", "true T_m output (JointState, frame 'T_m')"),
     "diagnostics_topic": P("/diagnostics", "diagnostics output"),
@@ -152,6 +155,10 @@ class SimNode(Node):
         self._next_diag_ns = 0
         qos = nu.reliable_qos()
         self.pub_js = self.create_publisher(JointState, p["joint_states_topic"], qos)
+        # The controllers need one joint state per tick, not ten: on their own topic they are not woken for the
+        # nine between ticks (a cross-process delivery costs about as much CPU as a physics step here).
+        self.pub_js_ctl = (self.create_publisher(JointState, p["control_joint_states_topic"], qos)
+                           if p["control_joint_states_topic"] else None)
         self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], qos)
         self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], qos)
         self.pub_diag = self.create_publisher(nu_diag_type(), p["diagnostics_topic"], qos)
@@ -355,7 +362,9 @@ class SimNode(Node):
         if not self._started:
             # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
             # must be matched too, or a recording would miss the first ticks.
-            if (self.pub_js.get_subscription_count() < self.p["lockstep_min_subscribers"]
+            js_readers = self.pub_js.get_subscription_count() + (
+                self.pub_js_ctl.get_subscription_count() if self.pub_js_ctl is not None else 0)
+            if (js_readers < self.p["lockstep_min_subscribers"]
                     or self.pub_ee.get_subscription_count() < 1):
                 self._wall_progress = self._wall_resend = time.monotonic()
                 return
@@ -386,6 +395,8 @@ class SimNode(Node):
                     self.c["resends"] += 1
                     if self._last_js is not None:
                         self.pub_js.publish(self._last_js)
+                        if self.pub_js_ctl is not None:
+                            self.pub_js_ctl.publish(self._last_js)
                     self.pub_clock.publish(Clock(clock=nu.ns_to_stamp(self.t_ns)))
                     return
                 else:
@@ -410,6 +421,7 @@ class SimNode(Node):
     def advance_tick(self):
         """Integrate one control period with the current command, publishing the joint states on the way."""
         n_steps = self.tc_ns // self.dt_ns
+        between = []  # the joint states inside the period, published together after it (see below)
         for _ in range(n_steps):
             # No command yet, or none for command_timeout_s: the servo brings the joints to rest.
             timed_out = self.cmd_time_ns is None or self.t_ns - self.cmd_time_ns > self.cmd_timeout_ns
@@ -427,7 +439,13 @@ class SimNode(Node):
             c["position_limit_steps"] += bool(info.position_clamped.any())
             c["hard_stop_steps"] += bool(info.hard_stop.any())
             if self.t_ns % self.js_ns == 0 and self.t_ns % self.tc_ns != 0:
-                self._publish_js()
+                between.append((self.t_ns, *self.arm.measure(), self.arm.last_tau))
+        # One burst per period instead of one message per physics step: the same messages, stamps and order,
+        # but each reader process is woken about once per period, not ten times (a cross-process wake-up costs
+        # more CPU here than a physics step). The whole period takes about a millisecond of wall time in either
+        # mode, so nobody could have used them much sooner.
+        for t_ns, q, v, tau in between:
+            self._publish_js(t_ns, q, v, tau)
         if self.stale_base:
             self._warn("stale", f"base motion stale at {self.t_ns * 1e-9:.3f}s: holding the base still")
         self._publish_tick()
@@ -438,20 +456,24 @@ class SimNode(Node):
             if self._shutdown_when_done:
                 rclpy.try_shutdown(context=self.context)
 
-    def _publish_js(self):
+    def _publish_js(self, t_ns=None, q=None, v=None, tau=None):
+        """Publish the joint state at t_ns (default: now, measured now)."""
         # One message object, refilled: publish() serializes at once, and building a JointState and checking its
         # lists element by element cost more than the physics step; array('d') is taken as is (no checks).
-        q, v = self.arm.measure()
+        if t_ns is None:
+            t_ns, (q, v), tau = self.t_ns, self.arm.measure(), self.arm.last_tau
         m = self._js_msg
         st = m.header.stamp
-        st.sec, st.nanosec = divmod(self.t_ns, 1_000_000_000)
+        st.sec, st.nanosec = divmod(t_ns, 1_000_000_000)
         m.position, m.velocity = array.array("d", q.tobytes()), array.array("d", v.tobytes())
-        m.effort = array.array("d", self.arm.last_tau.tobytes())
+        m.effort = array.array("d", tau.tobytes())
         self.pub_js.publish(m)
         self._last_js = m  # the resend publishes the newest state: this object, as last filled
 
     def _publish_tick(self, initial=False):
         self._publish_js()
+        if self.pub_js_ctl is not None:
+            self.pub_js_ctl.publish(self._js_msg)
         stamp = nu.ns_to_stamp(self.t_ns)
         base = self.base_at(self.t_ns)
         p, R = self.arm.ee_pose_world(base)

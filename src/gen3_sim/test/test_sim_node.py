@@ -93,6 +93,29 @@ def test_lockstep_stamps_and_outputs():
     assert diag["command_timeout_steps"] == 0  # every tick answered in time
 
 
+def test_control_rate_topic_carries_the_tick_joint_states_only():
+    sim = SimNode({"base_motion_source": "builtin", "duration_s": 0.2,
+                   "control_joint_states_topic": "/joint_states/control_rate"})
+    dummy = Dummy(sim.names)
+    ticks = []
+    dummy.node.create_subscription(JointState, "/joint_states/control_rate",
+                                   lambda m: ticks.append((nu.stamp_to_ns(m.header.stamp), tuple(m.position))),
+                                   nu.reliable_qos())
+    try:
+        assert spin([sim, dummy.node], lambda: sim.done and ticks and ticks[-1][0] >= 200_000_000)
+    finally:
+        sim.destroy_node()
+        dummy.node.destroy_node()
+    full = {s: p for s, p, _ in dummy.js}
+    stamps = [s for s, _ in ticks]
+    assert stamps == sorted(set(stamps)) and all(s % TC == 0 for s in stamps)
+    assert stamps[-1] == 200_000_000 and len(stamps) >= 20
+    assert all(full[s] == p for s, p in ticks)  # the very message of /joint_states at that stamp
+    # the full-rate stream still arrives in stamp order although it is sent in one burst per period
+    first_seen = list(dict.fromkeys(s for s, _, _ in dummy.js))  # a resend repeats a stamp already seen
+    assert first_seen == sorted(first_seen) and len(first_seen) == 201
+
+
 def _trajectory(js):
     # one row per stamp (resends duplicate a stamp with identical content)
     d = {}
