@@ -277,6 +277,8 @@ class ControllerNode(Node):
 
         # --- state -----------------------------------------------------------------------------
         self._ticks: dict[int, tuple | None] = {}   # tick stamp -> (q, qd), None = a bad joint state
+        self._prepared = None                         # (tick, Controller.prepare's result) made while waiting for T_m
+        self._waits_only_for_T_m = False
         self._last_tick_ns = -1                     # newest answered tick
         self._last_tick_index = -1                  # realtime: control period of the newest answered tick
         self._newest_js_ns = -1
@@ -465,10 +467,27 @@ class ControllerNode(Node):
             k = min(self._ticks)
             ok = self._ready(k)
             if not ok:
+                if self._waits_only_for_T_m and self._prepared is None:
+                    self._prepare_early(k)
                 return
             self._compute(k)
 
+    def _prepare_early(self, k: int):
+        """Everything of tick k that needs no T_m, while the observer still works on the tick (lockstep only).
+
+        The same work in the same order as _compute would do it (the base fed up to k, then Controller.prepare):
+        the observer's latency then overlaps the predictor and X_d instead of adding to them.
+        """
+        js = self._ticks[k]
+        if js is None or self._newest_js_ns - k > self._js_timeout_ns:
+            return  # a halt: _compute decides it
+        self._feed_base(k)
+        if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
+            return
+        self._prepared = (k, self.controller.prepare(k * 1e-9, *js))
+
     def _ready(self, k: int) -> bool:
+        self._waits_only_for_T_m = False
         if not self.lockstep:
             return True
         now = self._wall()
@@ -487,10 +506,12 @@ class ControllerNode(Node):
             self._base_absent = True
         if self.controller.uses_T_m and k not in self._tm:
             alive = (self._tm_wall is not None and now - self._tm_wall < limit)
+            self._waits_only_for_T_m = base_ok
             if self._tm_wall is None and not self._observer_absent and not timed_out:
                 return False  # never heard yet: give it one timeout to appear
             if alive and not timed_out:
                 return False
+            self._waits_only_for_T_m = False
             if self._tm_wall is None:
                 self._observer_absent = True
             self.counts["T_m_wait_timeouts"] += int(timed_out)
@@ -523,6 +544,7 @@ class ControllerNode(Node):
 
     def _compute(self, k: int):
         js = self._ticks.pop(k)
+        prepared, self._prepared = self._prepared, None  # used below unless the tick halts
         self._feed_base(k)
         tm = self._pick_T_m(k)
         self._wait_k = None
@@ -546,7 +568,10 @@ class ControllerNode(Node):
             return
         q, qd = js
         try:
-            out = self.controller.step(k * 1e-9, q, qd, tm)
+            if prepared is not None and prepared[0] == k:
+                out = self.controller.finish(prepared[1], tm)
+            else:
+                out = self.controller.step(k * 1e-9, q, qd, tm)
         except Exception as e:  # a bug in a law must stop the arm, not the node
             self.get_logger().error(f"control law failed at t={k * 1e-9:.3f} s: {e!r}; commanding zero")
             self._halt_publish(k, HALT_BAD_JOINT_STATE)

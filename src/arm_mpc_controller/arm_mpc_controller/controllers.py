@@ -73,6 +73,25 @@ class ControlOutput:
     info: dict
 
 
+@dataclass
+class PreparedStep:
+    """What Controller.prepare computed for one tick (the input of Controller.finish)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    info: dict
+    rejected: bool = False
+    p0: np.ndarray | None = None          # end effector in base_link
+    R0: np.ndarray | None = None
+    J: np.ndarray | None = None           # 6x7, base_link axes
+    u_posture: np.ndarray | None = None   # the null-space posture velocity (None: no posture task)
+    ref_base: tuple | None = None         # the reference at t seen from base_link (p, R, v, w)
+    p_ref_w: np.ndarray | None = None     # the reference at t in world
+    R_ref_w: np.ndarray | None = None
+    X_d: np.ndarray | None = None         # (N_p, 12) the MPC's reference over the horizon
+
+
 class Controller:
     """The control law of one kind with its predictor, reference and bounds (see the module docstring)."""
 
@@ -158,38 +177,54 @@ class Controller:
 
     def step(self, t: float, q, qd, T_m=None) -> ControlOutput:
         """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m."""
+        return self.finish(self.prepare(t, q, qd), T_m)
+
+    def prepare(self, t: float, q, qd) -> "PreparedStep":
+        """The part of a step that needs no T_m: kinematics, prediction, X_d (in lockstep the node runs it while
+        the observer is still working on the tick, then calls finish with its T_m). Call finish exactly once."""
         self.steps += 1
         q = np.asarray(q, dtype=float).reshape(-1)
         qd = np.asarray(qd, dtype=float).reshape(-1)
         info = self._base_info()
         if q.shape != (self.n,) or qd.shape != (self.n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             self.rejected_inputs += 1
-            return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
+            return PreparedStep(t, q, qd, info, rejected=True)
         if not self.has_base():
             raise RuntimeError("Controller.step: no base sample yet (add_base_sample first)")
         p0, R0, J = self.model.fk_jacobian(q)
-        u_posture = self.posture_velocity(t, q)
+        prep = PreparedStep(t, q, qd, info, p0=p0, R0=R0, J=J, u_posture=self.posture_velocity(t, q))
         now = self.predictor.current(t)
-        ref_now, (p_rb, R_rb, v_rb, w_rb) = self._ref_in_base(np.array([t]), now)
-        p_ref_w, R_ref_w = ref_now.p[0], ref_now.R[0]
+        ref_now, prep.ref_base = self._ref_in_base(np.array([t]), now)
+        prep.p_ref_w, prep.R_ref_w = ref_now.p[0], ref_now.R[0]
         if self.mpc is not None:
             times = t + self._horizon
             pred = self.predictor.predict(t, times)
             _, (pk, Rk, vk, wk) = self._ref_in_base(times, pred)
-            X_d = build_X_d(pk, Rk, vk, wk, R0)
+            prep.X_d = build_X_d(pk, Rk, vk, wk, R0)
+        return prep
+
+    def finish(self, prep: "PreparedStep", T_m=None) -> ControlOutput:
+        """The rest of the step: the law (the MPC with this T_m) and the final bound clamp."""
+        info = prep.info
+        if prep.rejected:
+            return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
+        J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd
+        p_ref_w, R_ref_w = prep.p_ref_w, prep.R_ref_w
+        if self.mpc is not None:
             tm, src = self._choose_T_m(T_m)
             info["T_m_source"] = src
             x0 = np.concatenate([p0, np.zeros(3)])
-            res = self.mpc.solve(J, x0, qd, tm, X_d, self.u_prev, u_posture)
+            res = self.mpc.solve(J, x0, qd, tm, prep.X_d, self.u_prev, prep.u_posture)
             u, status = res.u, res.status
             info.update(solve_time_ms=1e3 * res.solve_time_s, total_time_ms=1e3 * res.total_time_s,
                         iterations=res.iterations, active_constraints=res.active_constraints,
                         mpc_failures=self.mpc.failures, mpc_rejected_inputs=self.mpc.rejected_inputs,
                         fallback_reason=res.reason)
         else:
+            p_rb, R_rb, v_rb, w_rb = prep.ref_base
             e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
-            u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, u_posture), dtype=float)
+            u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, prep.u_posture), dtype=float)
             status = "ok"
             info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
