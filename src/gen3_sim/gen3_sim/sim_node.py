@@ -421,7 +421,6 @@ class SimNode(Node):
     def advance_tick(self):
         """Integrate one control period with the current command, publishing the joint states on the way."""
         n_steps = self.tc_ns // self.dt_ns
-        between = []  # the joint states inside the period, published together after it (see below)
         for _ in range(n_steps):
             # No command yet, or none for command_timeout_s: the servo brings the joints to rest.
             timed_out = self.cmd_time_ns is None or self.t_ns - self.cmd_time_ns > self.cmd_timeout_ns
@@ -439,13 +438,10 @@ class SimNode(Node):
             c["position_limit_steps"] += bool(info.position_clamped.any())
             c["hard_stop_steps"] += bool(info.hard_stop.any())
             if self.t_ns % self.js_ns == 0 and self.t_ns % self.tc_ns != 0:
-                between.append((self.t_ns, *self.arm.measure(), self.arm.last_tau))
-        # One burst per period instead of one message per physics step: the same messages, stamps and order,
-        # but each reader process is woken about once per period, not ten times (a cross-process wake-up costs
-        # more CPU here than a physics step). The whole period takes about a millisecond of wall time in either
-        # mode, so nobody could have used them much sooner.
-        for t_ns, q, v, tau in between:
-            self._publish_js(t_ns, q, v, tau)
+                # One message per step, not a burst per period: a burst saved CPU, but a reader that lags then
+                # overflows Fast DDS's shared-memory queue, and the lost samples come back only with the next
+                # heartbeat, seconds later (a recording lost the sim's topics that way).
+                self._publish_js()
         if self.stale_base:
             self._warn("stale", f"base motion stale at {self.t_ns * 1e-9:.3f}s: holding the base still")
         self._publish_tick()
@@ -456,17 +452,15 @@ class SimNode(Node):
             if self._shutdown_when_done:
                 rclpy.try_shutdown(context=self.context)
 
-    def _publish_js(self, t_ns=None, q=None, v=None, tau=None):
-        """Publish the joint state at t_ns (default: now, measured now)."""
+    def _publish_js(self):
         # One message object, refilled: publish() serializes at once, and building a JointState and checking its
         # lists element by element cost more than the physics step; array('d') is taken as is (no checks).
-        if t_ns is None:
-            t_ns, (q, v), tau = self.t_ns, self.arm.measure(), self.arm.last_tau
+        q, v = self.arm.measure()
         m = self._js_msg
         st = m.header.stamp
-        st.sec, st.nanosec = divmod(t_ns, 1_000_000_000)
+        st.sec, st.nanosec = divmod(self.t_ns, 1_000_000_000)
         m.position, m.velocity = array.array("d", q.tobytes()), array.array("d", v.tobytes())
-        m.effort = array.array("d", tau.tobytes())
+        m.effort = array.array("d", self.arm.last_tau.tobytes())
         self.pub_js.publish(m)
         self._last_js = m  # the resend publishes the newest state: this object, as last filled
 

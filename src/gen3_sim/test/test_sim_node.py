@@ -111,7 +111,7 @@ def test_control_rate_topic_carries_the_tick_joint_states_only():
     assert stamps == sorted(set(stamps)) and all(s % TC == 0 for s in stamps)
     assert stamps[-1] == 200_000_000 and len(stamps) >= 20
     assert all(full[s] == p for s, p in ticks)  # the very message of /joint_states at that stamp
-    # the full-rate stream still arrives in stamp order although it is sent in one burst per period
+    # the full-rate stream still holds every physics step, in stamp order
     first_seen = list(dict.fromkeys(s for s, _, _ in dummy.js))  # a resend repeats a stamp already seen
     assert first_seen == sorted(first_seen) and len(first_seen) == 201
 
