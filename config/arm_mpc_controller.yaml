@@ -46,6 +46,8 @@ mpc_node:
     T_m_min: 0.005
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
+    # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -171,6 +173,8 @@ ik_node:
     T_m_min: 0.005
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
+    # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -296,6 +300,8 @@ dls_node:
     T_m_min: 0.005
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
+    # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
     predictor: "ar"
     # AR model order (lags per DoF)

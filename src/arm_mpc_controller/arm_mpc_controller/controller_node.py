@@ -89,6 +89,9 @@ PARAMS: dict[str, Param] = {
                          "observer is absent)", _list_pos(7)),
     "T_m_min": Param(0.005, "Observer T_m below this is clipped [s]", positive),
     "T_m_max": Param(1.0, "Observer T_m above this is clipped [s]", positive),
+    "T_m_previous_tick": Param(True, "Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the "
+                               "controller never waits for the observer (T_m drifts over seconds); false: waits "
+                               "for tick k's own T_m"),
     # -- predictor ------------------------------------------------------------------------------
     "predictor": Param("ar", "Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)",
                        one_of("ar", "hold", "cv")),
@@ -197,6 +200,7 @@ def config_from_params(v: dict) -> ControllerConfig:
         kind=v["controller"], mpc=mpc, predictor=pred, reference=ref,
         base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
         T_m_nominal=tuple(v["T_m_nominal"]), T_m_min=v["T_m_min"], T_m_max=v["T_m_max"],
+        T_m_previous_tick=bool(v["T_m_previous_tick"]),
         posture_q=tuple(v["posture_q"]), posture_gain=v["posture_gain"],
         ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
 
@@ -269,6 +273,7 @@ class ControllerNode(Node):
         self.joint_names = list(self.controller.model.joint_names)
         self.lockstep = v["mode"] == "lockstep"
         self.t_c_ns = int(round(v["t_c"] * 1e9))
+        self._tm_lag_ns = self.t_c_ns if v["T_m_previous_tick"] else 0  # tick k uses T_m stamped k - lag
         self._timeout_wall = v["lockstep_input_timeout_s"]
         self._js_timeout_ns = int(v["joint_state_timeout_s"] * 1e9)
         self._base_timeout_ns = int(v["base_timeout_s"] * 1e9)
@@ -446,7 +451,7 @@ class ControllerNode(Node):
             self.counts["rejected_T_m"] += 1
             self._warn_throttled("rejected a T_m message (missing joints, non-finite or non-positive values)")
             tm = None
-        if ns > self._last_tick_ns:
+        if ns > self._last_tick_ns - self._tm_lag_ns:  # still wanted by a tick to come
             self._tm[ns] = tm
         if tm is not None:
             self._tm_last = (ns, tm)
@@ -481,9 +486,10 @@ class ControllerNode(Node):
         js = self._ticks[k]
         if js is None or self._newest_js_ns - k > self._js_timeout_ns:
             return  # a halt: _compute decides it
-        self._feed_base(k)
-        if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
-            return
+        if self.controller.needs_base:
+            self._feed_base(k)
+            if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
+                return
         self._prepared = (k, self.controller.prepare(k * 1e-9, *js))
 
     def _ready(self, k: int) -> bool:
@@ -504,7 +510,7 @@ class ControllerNode(Node):
             # (the node would fall ever further behind the sim); the watchdog then halts on the base's age.
             self.counts["base_wait_timeouts"] += 1
             self._base_absent = True
-        if self.controller.uses_T_m and k not in self._tm:
+        if self.controller.uses_T_m and self._tm_stamp(k) not in self._tm:
             alive = (self._tm_wall is not None and now - self._tm_wall < limit)
             self._waits_only_for_T_m = base_ok
             if self._tm_wall is None and not self._observer_absent and not timed_out:
@@ -530,15 +536,20 @@ class ControllerNode(Node):
                 self._base_wall = self._wall()
         self.counts["future_base_held"] = sum(1 for x in self._base if x > k)
 
+    def _tm_stamp(self, k: int) -> int:
+        """The stamp of the T_m tick k uses: k itself, or the tick before (T_m_previous_tick; tick 0 its own)."""
+        return max(k - self._tm_lag_ns, 0)
+
     def _pick_T_m(self, k: int):
-        tm = self._tm.get(k)
-        for s in [s for s in self._tm if s <= k]:
+        k_tm = self._tm_stamp(k)
+        tm = self._tm.get(k_tm)
+        for s in [s for s in self._tm if s < k_tm]:  # k_tm itself may serve the next tick too (tick 0 and 1)
             del self._tm[s]
         if tm is not None:
             return tm
         if self.controller.uses_T_m:
             self.counts["T_m_stale_ticks"] += 1
-        if self._tm_last is not None and self._tm_last[0] <= k:
+        if self._tm_last is not None and self._tm_last[0] <= k_tm:
             return self._tm_last[1]  # last good estimate (flagged by the counter above)
         return None                   # the law uses its nominal T_m (and counts it)
 

@@ -41,6 +41,9 @@ class ControllerConfig:
     T_m_nominal: tuple = (NOMINAL_T_M,) * 7
     T_m_min: float = 0.005   # observer estimates outside [T_m_min, T_m_max] are clipped (a bad estimate must
     T_m_max: float = 1.0     # not make the MPC's model absurd)
+    # True: the command of tick k uses the observer's T_m of tick k-1 (the node then never waits for the observer
+    # to finish tick k); False: the T_m of tick k itself. Tick 0 uses tick 0's either way.
+    T_m_previous_tick: bool = True
     # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
     # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
     # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.

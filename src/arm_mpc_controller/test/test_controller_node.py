@@ -155,8 +155,31 @@ def test_lockstep_answers_each_tick_with_its_stamp_and_ignores_the_future(ros):
         f.close()
 
 
+def test_with_previous_tick_T_m_a_tick_waits_for_the_T_m_before_it_only(ros):
+    f = Feeder(ros, "mpc_node", lockstep_input_timeout_s=5.0, predictor="cv", T_m_previous_tick=True)
+    try:
+        f.base(0)
+        f.joint_state(0)               # tick 0 uses its own T_m: waits for it
+        f.spin_for(0.3)
+        assert f.stamps() == []
+        f.time_constants(0)
+        assert f.spin_until(lambda: len(f.commands) == 1)
+        f.base(TC_NS)
+        f.joint_state(TC_NS)           # tick 1 uses T_m(0), already in: answers without T_m(1)
+        assert f.spin_until(lambda: len(f.commands) == 2)
+        f.base(2 * TC_NS)
+        f.joint_state(2 * TC_NS)       # tick 2 needs T_m(1)
+        f.spin_for(0.3)
+        assert f.stamps() == [0, TC_NS]
+        f.time_constants(TC_NS)
+        assert f.spin_until(lambda: len(f.commands) == 3)
+        assert f.ctl.controller.T_m_fallbacks == 0 and f.ctl.counts["T_m_stale_ticks"] == 0
+    finally:
+        f.close()
+
+
 def test_lockstep_waits_for_T_m_and_for_base(ros):
-    f = Feeder(ros, "mpc_node", lockstep_input_timeout_s=5.0, predictor="cv")
+    f = Feeder(ros, "mpc_node", lockstep_input_timeout_s=5.0, predictor="cv", T_m_previous_tick=False)
     try:
         f.base(0)
         f.time_constants(0)

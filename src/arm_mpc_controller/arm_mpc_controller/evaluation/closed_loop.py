@@ -6,7 +6,8 @@ arm_mpc_controller Controller at t_c (100 Hz) and, for the laws that use it, the
 lockstep protocol, so a figure from here is the figure the nodes would give on the same bag:
 
 * tick k at t_k = k·t_c: the controller gets every base sample with stamp <= t_k (stamp = bag time − start
-  offset, as the player re-stamps), the joint state stamped t_k, and the observer's T_m stamped t_k;
+  offset, as the player re-stamps), the joint state stamped t_k, and the observer's T_m stamped t_{k-1}
+  (t_k itself with T_m_previous_tick false; tick 0 always its own);
 * its command (stamped t_k) acts over (t_k, t_{k+1}]: the sim integrates physics steps from t_k with it, the
   base interpolated at the start of each step (as sim_node.base_at);
 * the observer processes every joint state in (t_k, t_{k+1}] with the command stamped t_k;
@@ -95,7 +96,10 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
                                 track.a_body[j])
             i_next += 1
         q, qd = arm.measure()
-        T_m = obs.T_m.copy() if obs is not None else None
+        T_m_now = obs.T_m.copy() if obs is not None else None
+        # as the node: tick k uses the T_m stamped t_{k-1} (config.T_m_previous_tick), tick 0 its own
+        T_m = T_m_prev if (config.T_m_previous_tick and k > 0) else T_m_now
+        T_m_prev = T_m_now
         c0 = time.process_time()
         out = ctl.step(t_k, q, qd, T_m)
         cpu.append(time.process_time() - c0)
