@@ -283,6 +283,7 @@ class ControllerNode(Node):
         # --- state -----------------------------------------------------------------------------
         self._ticks: dict[int, tuple | None] = {}   # tick stamp -> (q, qd), None = a bad joint state
         self._prepared = None                         # (tick, Controller.prepare's result) made while waiting for T_m
+        self._base_ahead = None                       # (tick, Controller.prepare_base's result) made before its joint state
         self._waits_only_for_T_m = False
         self._last_tick_ns = -1                     # newest answered tick
         self._last_tick_index = -1                  # realtime: control period of the newest answered tick
@@ -476,6 +477,30 @@ class ControllerNode(Node):
                     self._prepare_early(k)
                 return
             self._compute(k)
+        self._prepare_base_ahead()
+
+    def _prepare_base_ahead(self):
+        """Lockstep, between ticks: the next tick's base prediction and reference, while the sim integrates.
+
+        The player runs ahead of the sim, so every base sample <= t_{k+1} is usually in before the joint state
+        of t_{k+1}; feeding them now or at t_{k+1} gives the law the same samples in the same order (a topic's
+        samples arrive in stamp order), so the command is the same, only sooner.
+        """
+        if not (self.lockstep and self.controller.needs_base) or self._last_tick_ns < 0:
+            return
+        k = self._last_tick_ns + self.t_c_ns
+        if (self._base_ahead is not None and self._base_ahead[0] == k) or k in self._ticks:
+            return
+        if self._pose_max_ns < k or self._twist_max_ns < k:
+            return
+        self._feed_base(k)
+        if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
+            return  # a halt is coming: _compute decides it
+        self._base_ahead = (k, self.controller.prepare_base(k * 1e-9))
+
+    def _base_view(self, k: int):
+        view, self._base_ahead = self._base_ahead, None
+        return view[1] if view is not None and view[0] == k else None
 
     def _prepare_early(self, k: int):
         """Everything of tick k that needs no T_m, while the observer still works on the tick (lockstep only).
@@ -490,7 +515,7 @@ class ControllerNode(Node):
             self._feed_base(k)
             if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
                 return
-        self._prepared = (k, self.controller.prepare(k * 1e-9, *js))
+        self._prepared = (k, self.controller.prepare(k * 1e-9, *js, base_view=self._base_view(k)))
 
     def _ready(self, k: int) -> bool:
         self._waits_only_for_T_m = False
@@ -579,10 +604,9 @@ class ControllerNode(Node):
             return
         q, qd = js
         try:
-            if prepared is not None and prepared[0] == k:
-                out = self.controller.finish(prepared[1], tm)
-            else:
-                out = self.controller.step(k * 1e-9, q, qd, tm)
+            if prepared is None or prepared[0] != k:
+                prepared = (k, self.controller.prepare(k * 1e-9, q, qd, base_view=self._base_view(k)))
+            out = self.controller.finish(prepared[1], tm)
         except Exception as e:  # a bug in a law must stop the arm, not the node
             self.get_logger().error(f"control law failed at t={k * 1e-9:.3f} s: {e!r}; commanding zero")
             self._halt_publish(k, HALT_BAD_JOINT_STATE)

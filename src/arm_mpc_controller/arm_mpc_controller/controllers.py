@@ -77,6 +77,18 @@ class ControlOutput:
 
 
 @dataclass
+class BaseView:
+    """What Controller.prepare_base computed for tick t (the base and the reference; no arm state)."""
+
+    t: float
+    info: dict
+    ref_base: tuple | None = None         # the reference at t seen from base_link (p, R, v, w)
+    p_ref_w: np.ndarray | None = None     # the reference at t in world
+    R_ref_w: np.ndarray | None = None
+    horizon_ref: tuple | None = None      # the reference over the horizon seen from the predicted base (MPC)
+
+
+@dataclass
 class PreparedStep:
     """What Controller.prepare computed for one tick (the input of Controller.finish)."""
 
@@ -182,28 +194,41 @@ class Controller:
         """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m."""
         return self.finish(self.prepare(t, q, qd), T_m)
 
-    def prepare(self, t: float, q, qd) -> "PreparedStep":
-        """The part of a step that needs no T_m: kinematics, prediction, X_d (in lockstep the node runs it while
-        the observer is still working on the tick, then calls finish with its T_m). Call finish exactly once."""
-        self.steps += 1
-        q = np.asarray(q, dtype=float).reshape(-1)
-        qd = np.asarray(qd, dtype=float).reshape(-1)
+    def prepare_base(self, t: float) -> "BaseView":
+        """The part of tick t's step that needs neither the arm's state nor T_m: the base now and over the
+        horizon, and the reference seen from it. The node may run it before tick t's joint state arrives, once
+        every base sample <= t is in (lockstep: the player is ahead), and pass it to prepare."""
         info = self._base_info()
-        if q.shape != (self.n,) or qd.shape != (self.n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            self.rejected_inputs += 1
-            return PreparedStep(t, q, qd, info, rejected=True)
         if not self.has_base():
             raise RuntimeError("Controller.step: no base sample yet (add_base_sample first)")
-        p0, R0, J = self.model.fk_jacobian(q)
-        prep = PreparedStep(t, q, qd, info, p0=p0, R0=R0, J=J, u_posture=self.posture_velocity(t, q))
+        view = BaseView(t, info)
         now = self.predictor.current(t)
-        ref_now, prep.ref_base = self._ref_in_base(np.array([t]), now)
-        prep.p_ref_w, prep.R_ref_w = ref_now.p[0], ref_now.R[0]
+        ref_now, view.ref_base = self._ref_in_base(np.array([t]), now)
+        view.p_ref_w, view.R_ref_w = ref_now.p[0], ref_now.R[0]
         if self.mpc is not None:
             times = t + self._horizon
             pred = self.predictor.predict(t, times)
-            _, (pk, Rk, vk, wk) = self._ref_in_base(times, pred)
-            prep.X_d = build_X_d(pk, Rk, vk, wk, R0)
+            _, view.horizon_ref = self._ref_in_base(times, pred)
+        return view
+
+    def prepare(self, t: float, q, qd, base_view: "BaseView | None" = None) -> "PreparedStep":
+        """The part of a step that needs no T_m: kinematics, prediction, X_d (in lockstep the node may run it
+        while the observer still works on the tick, then calls finish with its T_m). Call finish exactly once."""
+        self.steps += 1
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.asarray(qd, dtype=float).reshape(-1)
+        if base_view is not None and base_view.t != t:
+            raise ValueError(f"Controller.prepare: base view of t={base_view.t}, tick t={t}")
+        if q.shape != (self.n,) or qd.shape != (self.n,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            self.rejected_inputs += 1
+            info = base_view.info if base_view is not None else self._base_info()
+            return PreparedStep(t, q, qd, info, rejected=True)
+        view = base_view if base_view is not None else self.prepare_base(t)
+        p0, R0, J = self.model.fk_jacobian(q)
+        prep = PreparedStep(t, q, qd, view.info, p0=p0, R0=R0, J=J, u_posture=self.posture_velocity(t, q),
+                            ref_base=view.ref_base, p_ref_w=view.p_ref_w, R_ref_w=view.R_ref_w)
+        if self.mpc is not None:
+            prep.X_d = build_X_d(*view.horizon_ref, R0)
         return prep
 
     def finish(self, prep: "PreparedStep", T_m=None) -> ControlOutput:

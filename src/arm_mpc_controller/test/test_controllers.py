@@ -139,3 +139,24 @@ def test_config_is_checked():
         ControllerConfig(kind="pid")
     with pytest.raises(ValueError, match="oracle"):
         Controller(ControllerConfig(kind="oracle"))
+
+
+@pytest.mark.parametrize("kind", ["mpc", "dls"])
+def test_step_in_parts_equals_step(kind):
+    # The node runs prepare_base before the joint state is in and prepare before T_m is: the same numbers.
+    model = load_gen3_model()
+    whole, parts = make(kind), make(kind)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, 0.05))
+    for tb in np.arange(-3.0, 0.0, T_C):
+        for c in (whole, parts):
+            c.add_base_sample(tb, *(a[0] for a in vessel(tb)))
+    for t in np.arange(0.0, 0.5, T_C):
+        for c in (whole, parts):
+            c.add_base_sample(t, *(a[0] for a in vessel(t)))
+        tm = np.full(7, 0.05)
+        a = whole.step(t, plant.q, plant.qd, tm)
+        b = parts.finish(parts.prepare(t, plant.q, plant.qd, base_view=parts.prepare_base(t)), tm)
+        assert np.array_equal(a.u, b.u) and a.status == b.status
+        plant.step(a.u, T_C)
+    with pytest.raises(ValueError, match="base view"):
+        parts.prepare(1.0, plant.q, plant.qd, base_view=parts.prepare_base(0.99))
