@@ -75,20 +75,24 @@ def run_point(track, bag: Path, kind: str, duration: float, warmup: float, **ove
 
 
 def grid(quick: bool) -> list[tuple[str, dict]]:
+    """The points, as overrides of config/arm_mpc_controller.yaml (whose Q_pos, Q_rot, N_c came from this sweep)."""
     pts: list[tuple[str, dict]] = [("dls", {}), ("oracle", {}), ("mpc_fixed_tm", {}), ("mpc", {})]
     if quick:
         return pts + [("mpc", {"N_p": 10, "N_c": 5}), ("mpc", {"ar_order": 4})]
-    for qp in (500.0, 8000.0):
-        pts.append(("mpc", {"Q_pos": [qp] * 3}))
-    for qr in (125.0, 2000.0):
-        pts.append(("mpc", {"Q_rot": [qr] * 3}))
+    # the first tuning on the lag plant, the defaults until this sweep chose the present ones
+    pts.append(("mpc", {"Q_pos": [2000.0] * 3, "Q_rot": [500.0] * 3, "N_c": 10}))
+    # Q_pos and Q_rot trade position against attitude (against the fixed R: their scale is the aggressiveness)
+    for qp, qr in ((2000.0, 1000.0), (4000.0, 2000.0), (4000.0, 4000.0), (8000.0, 2000.0), (8000.0, 8000.0),
+                   (16000.0, 4000.0), (16000.0, 8000.0)):
+        pts.append(("mpc", {"Q_pos": [qp] * 3, "Q_rot": [qr] * 3}))
     for r in (0.01, 0.25):
         pts.append(("mpc", {"R": [r] * 7}))
-    for n_p, n_c in ((10, 5), (10, 10), (30, 10), (40, 10), (20, 5), (20, 20)):
+    for n_p, n_c in ((10, 5), (30, 5), (20, 3), (20, 10)):
         pts.append(("mpc", {"N_p": n_p, "N_c": n_c}))
-    for order in (4, 12, 16):
+    for order in (4, 12):
         pts.append(("mpc", {"ar_order": order}))
     pts.append(("mpc", {"predictor": "cv"}))
+    pts.append(("mpc", {"ar_velocity_model": "twist"}))
     return pts
 
 
@@ -98,15 +102,33 @@ def label(kind: str, ov: dict) -> str:
     return kind + " " + ", ".join(f"{k}={v[0] if isinstance(v, list) else v}" for k, v in ov.items())
 
 
+def score(r: dict, dls: dict) -> float:
+    """Position and attitude error each relative to the DLS baseline's, summed: both matter to a landing plate,
+    and neither unit (cm, deg) is worth more than the other; lower is better (DLS itself scores 2)."""
+    return r["pos_cm"] / dls["pos_cm"] + r["att_deg"] / dls["att_deg"]
+
+
+def best_realisable(rows: list[dict]) -> dict | None:
+    dls = next((r for r in rows if r["kind"] == "dls"), None)
+    mpcs = [r for r in rows if r["kind"] == "mpc"]
+    return min(mpcs, key=lambda r: score(r, dls)) if dls and mpcs else None
+
+
 def markdown(rows: list[dict], bag: str, duration: float, warmup: float) -> str:
+    dls = next((r for r in rows if r["kind"] == "dls"), None)
     lines = [f"# MPC tuning sweep on {bag} ({duration:g} s, warm-up {warmup:g} s, pure closed loop)", "",
-             "| point | mean pos (cm) | mean att (deg) | max pos (cm) | step CPU mean / p99 (ms) | T_m err (%) "
-             "| prediction NRMSE |", "|---|---|---|---|---|---|---|"]
+             "| point | mean pos (cm) | mean att (deg) | score (pos/DLS + att/DLS) | max pos (cm) "
+             "| step CPU mean / p99 (ms) | T_m err (%) | prediction NRMSE |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         tm = "–" if r["T_m_err_pct"] is None else f"{r['T_m_err_pct']:.0f}"
         nr = "–" if r["prediction_nrmse"] is None else f"{r['prediction_nrmse']:.3f}"
-        lines.append(f"| {label(r['kind'], r['overrides'])} | {r['pos_cm']:.3f} | {r['att_deg']:.3f} | "
+        sc = f"{score(r, dls):.2f}" if dls else "–"
+        lines.append(f"| {label(r['kind'], r['overrides'])} | {r['pos_cm']:.3f} | {r['att_deg']:.3f} | {sc} | "
                      f"{r['max_pos_cm']:.2f} | {r['step_ms']:.2f} / {r['step_ms_p99']:.2f} | {tm} | {nr} |")
+    best = best_realisable(rows)
+    if best is not None:
+        lines += ["", f"Lowest score of the realisable MPC points: **{label(best['kind'], best['overrides'])}** "
+                      f"({score(best, dls):.2f})."]
     return "\n".join(lines) + "\n"
 
 
@@ -138,8 +160,9 @@ def plot(rows: list[dict], path: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bag", type=Path, default=ROOT / "bags" / "open_sea_ss3")
-    ap.add_argument("--duration", type=float, default=15.0, help="sim seconds per point")
-    ap.add_argument("--warmup", type=float, default=3.0, help="sim seconds left out of the errors")
+    ap.add_argument("--duration", type=float, default=40.0,
+                    help="sim seconds per point (the AR model's 20 s window needs to fill: 15 s misled)")
+    ap.add_argument("--warmup", type=float, default=10.0, help="sim seconds left out of the errors")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "sweep")
     ap.add_argument("--quick", action="store_true", help="six points only")
     a = ap.parse_args(argv)
@@ -164,6 +187,9 @@ def main(argv=None) -> int:
     (a.out / "sweep.md").write_text(markdown(rows, a.bag.name, a.duration, a.warmup))
     (a.out / "sweep.json").write_text(json.dumps(rows, indent=1))
     plot(rows, a.out / "sweep.png")
+    best = best_realisable(rows)
+    if best is not None:
+        print(f"lowest score of the MPC points: {label(best['kind'], best['overrides'])}")
     print(f"outputs: {a.out}/sweep.md, sweep.json, sweep.png")
     return 0
 

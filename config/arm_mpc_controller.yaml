@@ -16,12 +16,12 @@ mpc_node:
     t_c: 0.01
     # Prediction horizon N_p [periods]
     N_p: 20
-    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
-    N_c: 10
-    # MPC weight Q on the position error [1/m^2]
-    Q_pos: [2000.0, 2000.0, 2000.0]
-    # MPC weight Q on the rotation-vector error [1/rad^2]
-    Q_rot: [500.0, 500.0, 500.0]
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it (5: bench/sweep.py)
+    N_c: 5
+    # MPC weight Q on the position error [1/m^2] (bench/sweep.py)
+    Q_pos: [8000.0, 8000.0, 8000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2] (bench/sweep.py)
+    Q_rot: [4000.0, 4000.0, 4000.0]
     # MPC weight Q on the end-effector velocity error [v; w]
     Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
     # MPC weight R on the command increments Δu [(s/rad)^2]
@@ -143,12 +143,12 @@ ik_node:
     t_c: 0.01
     # Prediction horizon N_p [periods]
     N_p: 20
-    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
-    N_c: 10
-    # MPC weight Q on the position error [1/m^2]
-    Q_pos: [2000.0, 2000.0, 2000.0]
-    # MPC weight Q on the rotation-vector error [1/rad^2]
-    Q_rot: [500.0, 500.0, 500.0]
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it (5: bench/sweep.py)
+    N_c: 5
+    # MPC weight Q on the position error [1/m^2] (bench/sweep.py)
+    Q_pos: [8000.0, 8000.0, 8000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2] (bench/sweep.py)
+    Q_rot: [4000.0, 4000.0, 4000.0]
     # MPC weight Q on the end-effector velocity error [v; w]
     Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
     # MPC weight R on the command increments Δu [(s/rad)^2]
@@ -270,12 +270,12 @@ dls_node:
     t_c: 0.01
     # Prediction horizon N_p [periods]
     N_p: 20
-    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it
-    N_c: 10
-    # MPC weight Q on the position error [1/m^2]
-    Q_pos: [2000.0, 2000.0, 2000.0]
-    # MPC weight Q on the rotation-vector error [1/rad^2]
-    Q_rot: [500.0, 500.0, 500.0]
+    # Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it (5: bench/sweep.py)
+    N_c: 5
+    # MPC weight Q on the position error [1/m^2] (bench/sweep.py)
+    Q_pos: [8000.0, 8000.0, 8000.0]
+    # MPC weight Q on the rotation-vector error [1/rad^2] (bench/sweep.py)
+    Q_rot: [4000.0, 4000.0, 4000.0]
     # MPC weight Q on the end-effector velocity error [v; w]
     Q_vel: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]
     # MPC weight R on the command increments Δu [(s/rad)^2]

@@ -50,3 +50,15 @@ def test_predictor_bench_scores_the_three_predictors(bag):
     scored = r["results"][bag]
     for name in ("ar", "hold", "cv"):
         assert scored[name]["predictions"] > 0 and len(scored[name]["pose"]["position"]) == 4
+
+
+def test_sweep_quick_writes_its_table_and_names_the_best_point(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "sweep.py"), "--quick", "--duration", "1.5",
+                        "--warmup", "0.5", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    md = (tmp_path / "sweep.md").read_text()
+    assert "score (pos/DLS + att/DLS)" in md and "Lowest score of the realisable MPC points" in md
+    rows = json.loads((tmp_path / "sweep.json").read_text())
+    assert {r["kind"] for r in rows} == {"dls", "oracle", "mpc_fixed_tm", "mpc"}
+    assert (tmp_path / "sweep.png").stat().st_size > 0

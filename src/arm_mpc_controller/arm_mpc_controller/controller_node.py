@@ -69,9 +69,12 @@ PARAMS: dict[str, Param] = {
     # -- MPC (paper eqs. 5-8) ---------------------------------------------------------------------
     "t_c": Param(0.01, "Control period t_c [s]; ticks are joint states stamped on multiples of it", positive),
     "N_p": Param(20, "Prediction horizon N_p [periods]", _int_at_least(1)),
-    "N_c": Param(10, "Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it", _int_at_least(1)),
-    "Q_pos": Param([2000.0, 2000.0, 2000.0], "MPC weight Q on the position error [1/m^2]", _list_nonneg(3)),
-    "Q_rot": Param([500.0, 500.0, 500.0], "MPC weight Q on the rotation-vector error [1/rad^2]", _list_nonneg(3)),
+    "N_c": Param(5, "Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it (5: bench/sweep.py)",
+                 _int_at_least(1)),
+    "Q_pos": Param([8000.0, 8000.0, 8000.0], "MPC weight Q on the position error [1/m^2] (bench/sweep.py)",
+                   _list_nonneg(3)),
+    "Q_rot": Param([4000.0, 4000.0, 4000.0], "MPC weight Q on the rotation-vector error [1/rad^2] "
+                   "(bench/sweep.py)", _list_nonneg(3)),
     "Q_vel": Param([20.0, 20.0, 20.0, 5.0, 5.0, 5.0], "MPC weight Q on the end-effector velocity error [v; w]",
                    _list_nonneg(6)),
     "R": Param([0.05] * 7, "MPC weight R on the command increments Δu [(s/rad)^2]", _list_pos(7)),
