@@ -128,6 +128,8 @@ def run_overrides(run: Run) -> dict:
     player = {"bag_path": str(run.bag), "mode": run.mode, "duration_s": run.duration_s + 1.0, "min_subscribers": 3}
     if run.base_topic:
         player["base_topic"] = run.base_topic
+    if run.mode == "realtime":
+        player["follow_clock"] = True  # the sim's wall-paced /clock: one clock for the whole graph
     controller = {"controller": run.controller, "mode": run.mode}
     if sim_control_joint_states_topic():
         controller["joint_states_topic"] = sim_control_joint_states_topic()  # one joint state per tick

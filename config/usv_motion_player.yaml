@@ -14,6 +14,8 @@ player_node:
     mode: lockstep
     # realtime mode: publish /clock as the clock master
     publish_clock: true
+    # realtime mode: pace the replay by the sim's /clock instead of the wall clock (run_experiment sets true)
+    follow_clock: false
     # lockstep: publish samples stamped up to clock + lookahead_s (>= t_c + one bag period)
     lookahead_s: 0.05
     # resample base motion at this rate [Hz] (interpolated); 0 = the bag's own samples

@@ -90,6 +90,20 @@ def test_multi_process_runs_are_deterministic_and_leave_nothing_behind(tmp_path)
     assert rows[0] == rows[1]
 
 
+def test_real_time_across_processes_runs_on_one_clock(tmp_path):
+    # Real time: the sim paces /clock on the wall clock and the player follows it (one clock, not two started
+    # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
+    out = tmp_path / "rt"
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "4",
+                          "--warmup", "1", "--mode", "realtime", "--out", str(out), "--domain-base", str(_domain())],
+                         capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+    (row,) = json.loads((out / "summary.json").read_text())
+    assert row["mode"] == "realtime"
+    assert 0.7 < row["realtime_factor"] < 1.3
+    assert row["mean_position_error_cm"] < 1.0 and row["mean_attitude_error_deg"] < 1.0, row
+
+
 def test_interrupted_run_leaves_no_process(tmp_path):
     proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", "mpc", "--duration", "600",
                              "--out", str(tmp_path / "int"), "--domain-base", str(_domain())],

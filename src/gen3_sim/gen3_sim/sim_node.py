@@ -45,7 +45,7 @@ PARAMS: dict[str, nu.Param] = {
                            "are re-published (a late joiner then answers)", nu.positive),
     "lockstep_input_timeout_s": P(5.0, "wall seconds to wait for a required input before proceeding without it "
                                   "(counted)", nu.positive),
-    "lockstep_min_subscribers": P(0, "lockstep: tick 0 waits until /joint_states and the control-rate topic "
+    "lockstep_min_subscribers": P(0, "tick 0 (both modes) waits until /joint_states and the control-rate topic "
                                   "have this many subscribers together, and the end-effector pose one (0: start "
                                   "at once)", lambda v: None if isinstance(v, int) and v >= 0
                                   else "an integer >= 0"),
@@ -180,7 +180,7 @@ class SimNode(Node):
         self._clock_msg = Clock()
         # Lockstep start barrier: tick 0 goes out once /joint_states has its expected listeners (observer,
         # controller, recorder), so nobody misses the start of a run.
-        self._started = not (self.lockstep and p["lockstep_min_subscribers"] > 0)
+        self._started = not p["lockstep_min_subscribers"] > 0  # the start-up barrier holds in both modes
         if self._started:
             self._publish_tick(initial=True)
         self._wall_progress = time.monotonic()
@@ -359,17 +359,8 @@ class SimNode(Node):
     def _pump(self):
         if not self.lockstep or self.done:
             return
-        if not self._started:
-            # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
-            # must be matched too, or a recording would miss the first ticks.
-            js_readers = self.pub_js.get_subscription_count() + (
-                self.pub_js_ctl.get_subscription_count() if self.pub_js_ctl is not None else 0)
-            if (js_readers < self.p["lockstep_min_subscribers"]
-                    or self.pub_ee.get_subscription_count() < 1):
-                self._wall_progress = self._wall_resend = time.monotonic()
-                return
-            self._started = True
-            self._publish_tick(initial=True)
+        if not self._start_when_matched():
+            return
         budget_end = time.monotonic() + 0.02
         while not self.done:
             cmd_ok, base_ok = self._ready()
@@ -413,8 +404,23 @@ class SimNode(Node):
             if time.monotonic() > budget_end:
                 return
 
+    def _start_when_matched(self) -> bool:
+        """The start-up barrier (both modes): True once tick 0 went out, which it does when the readers are there."""
+        if self._started:
+            return True
+        # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
+        # must be matched too, or a recording would miss the first ticks.
+        js_readers = self.pub_js.get_subscription_count() + (
+            self.pub_js_ctl.get_subscription_count() if self.pub_js_ctl is not None else 0)
+        if js_readers < self.p["lockstep_min_subscribers"] or self.pub_ee.get_subscription_count() < 1:
+            self._wall_progress = self._wall_resend = time.monotonic()
+            return False
+        self._started = True
+        self._publish_tick(initial=True)
+        return False  # tick 0 is out; the next call integrates
+
     def _realtime_tick(self):
-        if not self.done:
+        if not self.done and self._start_when_matched():
             self.advance_tick()
 
     # -- physics and outputs -------------------------------------------------------------------------

@@ -31,7 +31,10 @@ PARAMS = {
     "mode": Param("lockstep", "'lockstep' (follow the sim's /clock) or 'realtime' (wall clock)",
                   one_of("lockstep", "realtime")),
     "publish_clock": Param(True, "realtime mode: publish /clock as the clock master"),
-    "lookahead_s": Param(0.05, "lockstep: publish samples stamped up to clock + lookahead_s (>= t_c + one bag period)",
+    "follow_clock": Param(False, "realtime mode: pace the replay by /clock from the sim (then the only clock "
+                                 "master, as in lockstep) instead of the wall clock; publish_clock is then ignored"),
+    "lookahead_s": Param(0.05, "lockstep / follow_clock: publish samples stamped up to clock + lookahead_s (>= t_c + "
+                               "one bag period)",
                          non_negative),
     "publish_rate": Param(0.0, "resample base motion at this rate [Hz] (interpolated); 0 = the bag's own samples",
                           non_negative),
@@ -41,7 +44,7 @@ PARAMS = {
     "loop": Param(False, "replay the bag again when it ends (sim time continuous)"),
     "duration_s": Param(0.0, "stop after this much sim time [s]; 0 = the bag's length (or forever with loop)",
                         non_negative),
-    "min_subscribers": Param(0, "lockstep: publish nothing until the pose topic has this many subscribers (a "
+    "min_subscribers": Param(0, "lockstep / follow_clock: publish nothing until the pose topic has this many subscribers (a "
                              "sample published before a node subscribed is lost to it; the sim's re-sent /clock "
                              "retries)", lambda v: None if isinstance(v, int) and v >= 0 else "an integer >= 0"),
     "passthrough": Param(True, "also replay the bag's other topics (serialized, re-stamped)"),
@@ -100,7 +103,8 @@ def make_player(context=None, **overrides):
                 raise BagError(f"{p['bag_path']}: {e}") from None
             self.clock_ns = None
             self.skipped_samples = sum(self.track.skipped.values())
-            if p["mode"] == "lockstep":
+            if p["mode"] == "lockstep" or p["follow_clock"]:
+                # Real time across processes: the sim's clock, not a second wall clock started at another moment.
                 self.create_subscription(Clock, p["clock_topic"], self._on_clock, qos)
             else:
                 self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos) if p["publish_clock"] else None
