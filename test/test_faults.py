@@ -39,8 +39,6 @@ def test_controller_killed_arm_comes_to_rest_and_experiment_fails(tmp_path):
     _safe(r)
 
 
-@pytest.mark.skip(reason="intermittent (about 1 run in 4, issue 7 stays open): after a restart the new observer "
-                         "sometimes keeps the MPC on stale T_m for longer than the test allows")
 def test_observer_killed_and_restarted_mpc_goes_on_flags_and_recovers(tmp_path):
     r = ft.scenario_observer_restarted(tmp_path, _domain(1))
     assert r["sim_finished"] and all(r["alive"].values()), r
