@@ -38,7 +38,7 @@ NBP_ARGS = ["--time-col", "unix_time_s", "--roll-col", "roll_deg", "--pitch-col"
             "--yaw-col", "heading_deg", "--heave-col", "heave_m", "--angles", "deg", "--roll-positive", "port_up",
             "--pitch-positive", "bow_up", "--heave-positive", "down", "--heading-positive", "clockwise",
             "--rate", "100"]
-KINDS = ("hold", "cv", "ar")
+KINDS = ("hold", "cv", "ca", "ar")
 GROUPS = {"position": slice(0, 3), "attitude": slice(3, 6)}
 
 
@@ -128,6 +128,7 @@ def plot(results: dict, horizons, path: Path) -> None:
     bags = list(results)
     fig, axes = plt.subplots(2, len(bags), figsize=(4.2 * len(bags), 6.5), squeeze=False, sharex=True)
     style = {"hold": ("hold last pose", "tab:gray", "s"), "cv": ("constant velocity", "tab:orange", "^"),
+             "ca": ("constant acceleration", "tab:green", "v"),
              "ar": ("AR", "tab:blue", "o")}
     for c, bag in enumerate(bags):
         for r, g in enumerate(GROUPS):

@@ -92,6 +92,7 @@ def grid(quick: bool) -> list[tuple[str, dict]]:
     for order in (4, 12):
         pts.append(("mpc", {"ar_order": order}))
     pts.append(("mpc", {"predictor": "cv"}))
+    pts.append(("mpc", {"predictor": "ca"}))
     pts.append(("mpc", {"ar_velocity_model": "twist"}))
     return pts
 

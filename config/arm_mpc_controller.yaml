@@ -48,7 +48,7 @@ mpc_node:
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_previous_tick: true
-    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
     ar_order: 8
@@ -102,7 +102,7 @@ mpc_node:
     usv_pose_topic: "/usv/pose"
     # Base twist in (TwistStamped, usv body frame)
     usv_twist_topic: "/usv/twist"
-    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    # Base acceleration in (AccelStamped; checked and counted; the 'ca' predictor uses its linear part)
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
@@ -175,7 +175,7 @@ ik_node:
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_previous_tick: true
-    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
     ar_order: 8
@@ -229,7 +229,7 @@ ik_node:
     usv_pose_topic: "/usv/pose"
     # Base twist in (TwistStamped, usv body frame)
     usv_twist_topic: "/usv/twist"
-    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    # Base acceleration in (AccelStamped; checked and counted; the 'ca' predictor uses its linear part)
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
@@ -302,7 +302,7 @@ dls_node:
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_previous_tick: true
-    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)
+    # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
     ar_order: 8
@@ -356,7 +356,7 @@ dls_node:
     usv_pose_topic: "/usv/pose"
     # Base twist in (TwistStamped, usv body frame)
     usv_twist_topic: "/usv/twist"
-    # Base acceleration in (AccelStamped; checked and counted, the laws use pose and twist)
+    # Base acceleration in (AccelStamped; checked and counted; the 'ca' predictor uses its linear part)
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"

@@ -96,8 +96,8 @@ PARAMS: dict[str, Param] = {
                                "controller never waits for the observer (T_m drifts over seconds); false: waits "
                                "for tick k's own T_m"),
     # -- predictor ------------------------------------------------------------------------------
-    "predictor": Param("ar", "Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity)",
-                       one_of("ar", "hold", "cv")),
+    "predictor": Param("ar", "Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca "
+                             "(constant acceleration, from the base's AccelStamped)", one_of("ar", "hold", "cv", "ca")),
     "ar_order": Param(8, "AR model order (lags per DoF)", _int_at_least(1)),
     "ar_window_s": Param(20.0, "AR sliding fit window [s]", positive),
     "ar_sample_period_s": Param(0.02, "Grid the base history is resampled on for the AR model [s]", positive),
@@ -137,8 +137,8 @@ PARAMS: dict[str, Param] = {
     "joint_states_topic": Param("/joint_states", "Joint states in"),
     "usv_pose_topic": Param("/usv/pose", "Base pose in (PoseStamped, world)"),
     "usv_twist_topic": Param("/usv/twist", "Base twist in (TwistStamped, usv body frame)"),
-    "usv_accel_topic": Param("/usv/accel", "Base acceleration in (AccelStamped; checked and counted, the laws "
-                             "use pose and twist)"),
+    "usv_accel_topic": Param("/usv/accel", "Base acceleration in (AccelStamped; checked and counted; the "
+                             "'ca' predictor uses its linear part)"),
     "time_constants_topic": Param("/uncertainty_observer/time_constants", "Observer T_m in (JointState, "
                                   "position = T_m)"),
     "command_topic": Param("/arm/joint_velocity_command", "Joint velocity command out (JointState)"),
@@ -300,6 +300,8 @@ class ControllerNode(Node):
         self._base: dict[int, dict] = {}            # stamp -> {'pose': (p, q), 'twist': (v, w)}
         self._pose_max_ns = -1
         self._twist_max_ns = -1
+        self._accel_max_ns = -1
+        self._needs_accel = v["predictor"] == "ca" and cfg.kind in ("mpc", "mpc_fixed_tm")  # lockstep waits for it
         self._base_fed_ns = -1
         self._base_wall = None
         self._wait_k = None
@@ -440,6 +442,13 @@ class ControllerNode(Node):
         if not _finite((a.x, a.y, a.z, b.x, b.y, b.z)):
             self.counts["rejected_accel"] += 1
             self._warn_throttled("rejected a base acceleration (non-finite)")
+            return
+        ns = stamp_to_ns(msg.header.stamp)
+        self._accel_max_ns = max(self._accel_max_ns, ns)
+        if ns > self._base_fed_ns:  # the 'ca' predictor's input; kept beside the pose and twist of its stamp
+            self._base.setdefault(ns, {})["accel"] = np.array((a.x, a.y, a.z))
+        if self._needs_accel:
+            self._try_compute()
 
     def _on_time_constants(self, msg):
         ns = stamp_to_ns(msg.header.stamp)
@@ -494,12 +503,18 @@ class ControllerNode(Node):
         k = self._last_tick_ns + self.t_c_ns
         if (self._base_ahead is not None and self._base_ahead[0] == k) or k in self._ticks:
             return
-        if self._pose_max_ns < k or self._twist_max_ns < k:
+        if not self._base_complete(k):
             return
         self._feed_base(k)
         if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
             return  # a halt is coming: _compute decides it
         self._base_ahead = (k, self.controller.prepare_base(k * 1e-9))
+
+    def _base_complete(self, k: int) -> bool:
+        """Every base sample <= k is in (each topic arrives in stamp order): pose and twist, and the
+        acceleration when the predictor uses it."""
+        return (self._pose_max_ns >= k and self._twist_max_ns >= k
+                and (not self._needs_accel or self._accel_max_ns >= k))
 
     def _base_view(self, k: int):
         view, self._base_ahead = self._base_ahead, None
@@ -530,7 +545,7 @@ class ControllerNode(Node):
         # Until the first tick is answered the other nodes may still be starting: wait the start-up timeout.
         limit = self.p["lockstep_startup_timeout_s"] if self._last_tick_ns < 0 else self._timeout_wall
         timed_out = now - self._wait_since >= limit
-        base_ok = (not self.controller.needs_base) or (self._pose_max_ns >= k and self._twist_max_ns >= k)
+        base_ok = (not self.controller.needs_base) or self._base_complete(k)
         if not base_ok and not timed_out and not self._base_absent:
             return False
         if not base_ok and not self._base_absent:
@@ -559,7 +574,7 @@ class ControllerNode(Node):
                 continue
             p, q = d["pose"]
             v, w = d.get("twist", (None, None))
-            if self.controller.add_base_sample(s * 1e-9, p, q, v, w):
+            if self.controller.add_base_sample(s * 1e-9, p, q, v, w, d.get("accel")):
                 self._base_fed_ns = s
                 self._base_wall = self._wall()
         self.counts["future_base_held"] = sum(1 for x in self._base if x > k)

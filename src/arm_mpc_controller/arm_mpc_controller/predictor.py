@@ -42,7 +42,7 @@ class BasePrediction:
 
 @dataclass
 class PredictorParams:
-    kind: str = "ar"                 # 'ar' | 'hold' | 'cv'
+    kind: str = "ar"                 # 'ar' | 'hold' | 'cv' | 'ca'
     order: int = 8                   # AR order (lags per DoF)
     window_s: float = 20.0           # sliding fit window (s): several wave periods of the open sea
     sample_period_s: float = 0.02    # grid the history is resampled on before fitting (s)
@@ -57,8 +57,8 @@ class PredictorParams:
     velocity_model: str = "pose"
 
     def __post_init__(self):
-        if self.kind not in ("ar", "hold", "cv"):
-            raise ValueError(f"predictor kind is {self.kind!r}; expected 'ar', 'hold' or 'cv'")
+        if self.kind not in ("ar", "hold", "cv", "ca"):
+            raise ValueError(f"predictor kind is {self.kind!r}; expected 'ar', 'hold', 'cv' or 'ca'")
         if self.velocity_model not in ("twist", "pose"):
             raise ValueError(f"predictor velocity_model is {self.velocity_model!r}; expected 'twist' or 'pose'")
         if not (isinstance(self.order, int) and self.order >= 1):
@@ -103,6 +103,7 @@ class Predictor:
         self._q = np.empty((cap, 4))
         self._v = np.full((cap, 3), np.nan)   # body linear velocity (nan: not given)
         self._w = np.full((cap, 3), np.nan)   # body angular velocity
+        self._a = np.full((cap, 3), np.nan)   # body linear (classical) acceleration, R^T p'' (nan: not given)
         self.rejected = 0                      # samples refused (non-finite, out of order)
         # horizon-end error: pending (target time, p_pred, q_pred)
         self._pending: deque = deque()
@@ -124,46 +125,48 @@ class Predictor:
     def add_sample(self, t, p, quat_xyzw, v_body=None, w_body=None, a_body=None) -> bool:
         """Append one base sample (stamp order). Returns False (and counts it) for non-finite or old samples.
 
-        a_body is accepted for interface symmetry with the bag but not used: at a 0.2 s horizon the pose history
-        and the twist carry what the predictors need.
+        a_body (R^T p'', the bag's AccelStamped linear part) is kept for the constant-acceleration predictor
+        ('ca'); the others do not use it (bench/predictor.py: it does not beat the AR model, README).
         """
         t = float(t)
         p = np.asarray(p, dtype=float).reshape(3)
         q = np.asarray(quat_xyzw, dtype=float).reshape(4)
         vb = np.full(3, np.nan) if v_body is None else np.asarray(v_body, dtype=float).reshape(3)
+        ab = np.full(3, np.nan) if a_body is None else np.asarray(a_body, dtype=float).reshape(3)
         wb = np.full(3, np.nan) if w_body is None else np.asarray(w_body, dtype=float).reshape(3)
         qn = np.linalg.norm(q)
         bad = not (math.isfinite(t) and np.all(np.isfinite(p)) and np.all(np.isfinite(q)) and qn > 1e-9)
         bad = bad or (v_body is not None and not np.all(np.isfinite(vb)))
         bad = bad or (w_body is not None and not np.all(np.isfinite(wb)))
+        bad = bad or (a_body is not None and not np.all(np.isfinite(ab)))
         if bad or (self._n and t <= self._t[self._n - 1]):
             self.rejected += 1
             return False
         q = q / qn
         if self._n and np.dot(q, self._q[self._n - 1]) < 0:  # keep the quaternion sequence continuous
             q = -q
-        self._append(t, p, q, vb, wb)
+        self._append(t, p, q, vb, wb, ab)
         self._on_sample()
         self._score_pending()
         return True
 
-    def _append(self, t, p, q, vb, wb):
+    def _append(self, t, p, q, vb, wb, ab):
         if self._n == self._t.size:
             # drop what no window needs, else grow
             keep = self._t[: self._n] >= self._t[self._n - 1] - self._history_s
             start = int(np.argmax(keep)) if keep.any() else self._n - 1
             if start > self._n // 4:
-                for a in (self._t, self._p, self._q, self._v, self._w):
+                for a in (self._t, self._p, self._q, self._v, self._w, self._a):
                     a[: self._n - start] = a[start: self._n]
                 self._n -= start
             else:
-                for name in ("_t", "_p", "_q", "_v", "_w"):
+                for name in ("_t", "_p", "_q", "_v", "_w", "_a"):
                     a = getattr(self, name)
                     b = np.empty((2 * a.shape[0],) + a.shape[1:])
                     b[: self._n] = a[: self._n]
                     setattr(self, name, b)
         i = self._n
-        self._t[i], self._p[i], self._q[i], self._v[i], self._w[i] = t, p, q, vb, wb
+        self._t[i], self._p[i], self._q[i], self._v[i], self._w[i], self._a[i] = t, p, q, vb, wb, ab
         self._n += 1
 
     def _on_sample(self):
@@ -298,6 +301,29 @@ class ConstantVelocityPredictor(Predictor):
 
     def _predict(self, t, times):
         return self._cv(times)
+
+
+class ConstantAccelerationPredictor(Predictor):
+    """Naive: the last twist and acceleration held over the horizon (the bag's linear acceleration; the angular
+    one from the last two body rates). Falls back to constant velocity without an acceleration."""
+
+    name = "ca"
+
+    def _predict(self, t, times):
+        i = self._n - 1
+        a_b = self._a[i]
+        if self._n < 2 or not np.all(np.isfinite(a_b)):
+            return self._cv(times)
+        v_world, w = self._last_twist()
+        R0 = quat_to_matrix(self._q[i])
+        a_world = R0 @ a_b
+        w_prev = self._w[i - 1]
+        dt_s = self._t[i] - self._t[i - 1]
+        dw = (w - w_prev) / dt_s if np.all(np.isfinite(w_prev)) and dt_s > 0 else np.zeros(3)
+        dt = (times - self._t[i])[:, None]
+        p = self._p[i] + dt * v_world + 0.5 * dt * dt * a_world
+        q = quat_mul(self._q[i], rotvec_to_quat(dt * w + 0.5 * dt * dt * dw))
+        return BasePrediction(times, p, quat_to_matrix(q), v_world + dt * a_world, w + dt * dw)
 
 
 class ARPredictor(Predictor):
@@ -477,4 +503,6 @@ def make_predictor(params: PredictorParams) -> Predictor:
         return ARPredictor(params)
     if params.kind == "hold":
         return HoldPredictor()
+    if params.kind == "ca":
+        return ConstantAccelerationPredictor()
     return ConstantVelocityPredictor()

@@ -173,3 +173,23 @@ def _R(r):
 def test_velocity_model_is_checked():
     with pytest.raises(ValueError, match="velocity_model"):
         PredictorParams(velocity_model="spline")
+
+
+def test_constant_acceleration_uses_the_bags_acceleration():
+    # A base accelerating uniformly (world = body axes, no rotation): 'ca' is exact, 'cv' misses ½ a t².
+    a = np.array([0.3, -0.2, 0.5])
+    ca, cv = make_predictor(PredictorParams(kind="ca")), make_predictor(PredictorParams(kind="cv"))
+    for t in np.arange(0.0, 1.0 + 1e-9, T_C):
+        for pr in (ca, cv):
+            assert pr.add_sample(t, 0.5 * a * t * t, [0, 0, 0, 1], a * t, [0, 0, 0], a)
+    times = 1.0 + T_C * np.arange(1, N_P + 1)
+    exact = 0.5 * a[None, :] * times[:, None] ** 2
+    pa, pv = ca.predict(1.0, times), cv.predict(1.0, times)
+    assert np.allclose(pa.p, exact, atol=1e-12) and np.allclose(pa.v_world, a * times[:, None], atol=1e-12)
+    assert np.abs(pv.p - exact).max() > 0.5 * np.abs(a).max() * 0.2 ** 2 * 0.9
+    # without an acceleration it is the constant-velocity predictor
+    bare = make_predictor(PredictorParams(kind="ca"))
+    for t in np.arange(0.0, 1.0 + 1e-9, T_C):
+        bare.add_sample(t, 0.5 * a * t * t, [0, 0, 0, 1], a * t, [0, 0, 0])
+    assert np.allclose(bare.predict(1.0, times).p, pv.p)
+    assert not ca.add_sample(1.5, [0, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0], [np.nan, 0, 0])  # refused
