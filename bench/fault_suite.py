@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     d = args.domain_base
     t0 = time.monotonic()
     runs = [
-        lambda: ft.scenario_controller_killed(out / "controller_killed", d, kill_at_sim_s=1.0, duration_s=4.0),
+        lambda: ft.scenario_controller_killed(out / "controller_killed", d, kill_at_sim_s=1.0, duration_s=10.0),
         lambda: ft.scenario_observer_restarted(out / "observer_restarted", d + 1),
         lambda: ft.scenario_player_stopped(out / "player_stopped", d + 2),
         lambda: ft.scenario_lossy_joint_states(out / "lossy_joint_states", d + 3),

@@ -362,15 +362,22 @@ def _children_of(pid: int) -> dict[int, str]:
 # --------------------------------------------------------------------------------------------------
 
 
-def scenario_controller_killed(out: Path, domain: int, kill_at_sim_s: float = 1.0, duration_s: float = 4.0) -> dict:
-    """run_experiment.py as the user runs it; SIGKILL its controller process once the sim passed kill_at_sim_s."""
+def scenario_controller_killed(out: Path, domain: int, kill_at_sim_s: float = 1.0, duration_s: float = 10.0) -> dict:
+    """run_experiment.py as the user runs it; SIGKILL its controller process once the sim passed kill_at_sim_s.
+
+    The kill follows the progress lines (one per 2 s of wall time): duration_s must leave the run time to reach
+    the kill at its real-time factor (about 2 here; a 4 s run once ended before the kill)."""
     out = Path(out)
     cmd = [sys.executable, str(ROOT / "run_experiment.py"), "--scenario", "open_sea", "--controller", "mpc",
            "--duration", str(duration_s), "--warmup", "0.5", "--out", str(out), "--domain-base", str(domain)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
+    err_chunks: list[str] = []
+    # Both pipes drained by threads (communicate() would read stdout under the progress reader's feet).
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    err_reader = threading.Thread(target=lambda: err_chunks.extend(iter(proc.stderr.readline, "")), daemon=True)
     reader.start()
+    err_reader.start()
     killed_at = None
     try:
         deadline = time.monotonic() + 150
@@ -382,12 +389,14 @@ def scenario_controller_killed(out: Path, domain: int, kill_at_sim_s: float = 1.
                     if "mpc_node" in cmdline:
                         os.kill(pid, signal.SIGKILL)
                         killed_at = sims[-1]
-        _, err = proc.communicate(timeout=120)
+        proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     reader.join(2)
+    err_reader.join(2)
+    err = "".join(err_chunks)
     err_lines = [ln for ln in err.splitlines() if ln.strip()]
     mcaps = sorted((out / "open_sea_mpc" / "recording").glob("*.mcap"))
     res = {"scenario": "controller_killed", "fault_injected": killed_at is not None, "exit_code": proc.returncode,
