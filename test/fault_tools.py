@@ -433,11 +433,15 @@ def make_probe(topic: str, newest: list):
     return factory
 
 
-def scenario_observer_restarted(out: Path, domain: int, after_resume_s: float = 2.0) -> dict:
+def scenario_observer_restarted(out: Path, domain: int, after_resume_s: float = 8.0) -> dict:
     """Kill the observer at 2 s of sim time, restart it once the MPC flagged stale T_m; the MPC goes on.
 
     The run lasts until after_resume_s of sim time after the new observer's first T_m (however long its start-up
-    took), so the recovery is always in the recording."""
+    took), so the recovery is always in the recording. Why 8 s (it was 2): in one clean-clone CI run the restarted
+    observer's T_m lagged their stamps by 40-50 ms (its command timeout) for the 2 s the run had left, having
+    logged a missing command, while the recorder heard it at once: most likely the controller and the new
+    observer had not matched yet (Fast DDS repeats its discovery announcements every 3 s of wall time), so the new
+    observer heard no commands. Not confirmed; with 8 s it passed 6 runs in 6, three of them beside a CPU hog."""
     duration_s = 60.0
     newest_tm = [-1.0]
     g = Graph(out, domain, "mpc", duration_s=duration_s,

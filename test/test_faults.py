@@ -39,9 +39,6 @@ def test_controller_killed_arm_comes_to_rest_and_experiment_fails(tmp_path):
     _safe(r)
 
 
-@pytest.mark.skip(reason="intermittent (issue 7 stays open): passed 8 of 8 here, failed in a clean-clone CI run, where "
-                         "the restarted observer's T_m stayed 40-50 ms behind its stamps for the rest of the run (it "
-                         "logged a missing command: it may wait its command_timeout_s every period)")
 def test_observer_killed_and_restarted_mpc_goes_on_flags_and_recovers(tmp_path):
     r = ft.scenario_observer_restarted(tmp_path, _domain(1))
     assert r["sim_finished"] and all(r["alive"].values()), r
