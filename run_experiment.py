@@ -113,13 +113,32 @@ class Run:
         return CONTROLLER_EXE[self.controller]
 
 
-def sim_control_joint_states_topic() -> str:
-    """The sim's control-rate joint-state topic (config/gen3_sim.yaml; '' = none): the orchestrator wires the
-    controllers to it, as a launch file would remap them."""
+def sim_config() -> dict:
+    """config/gen3_sim.yaml's sim_node parameters (what the orchestrator needs to know of the sim)."""
     import yaml
 
-    return str(yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"]
-               .get("control_joint_states_topic", ""))
+    return yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"]
+
+
+def sim_control_joint_states_topic() -> str:
+    """The sim's control-rate joint-state topic ('' = none): the orchestrator wires the controllers to it, as a
+    launch file would remap them."""
+    return str(sim_config().get("control_joint_states_topic", ""))
+
+
+def recording_gap(recorder, run: Run) -> str | None:
+    """None if the recording holds the sim's end-effector pose of every tick, else why not (one line).
+
+    The metrics come from those poses: a recording that lost some (a lagging recorder whose samples DDS never
+    re-sent) would give silently wrong numbers, so the run fails instead.
+    """
+    topic = "/arm/end_effector_pose"
+    ticks = int(round(run.duration_s / float(sim_config()["control_period"]))) + 1
+    got = recorder.topic_counts.get(topic, 0)
+    if got >= ticks:
+        return None
+    return (f"recording incomplete: {got} of {ticks} messages on {topic} reached the recorder (DDS lost them); "
+            "the metrics would be wrong, run again")
 
 
 def run_overrides(run: Run) -> dict:
@@ -131,8 +150,9 @@ def run_overrides(run: Run) -> dict:
     if run.mode == "realtime":
         player["follow_clock"] = True  # the sim's wall-paced /clock: one clock for the whole graph
     controller = {"controller": run.controller, "mode": run.mode}
-    if sim_control_joint_states_topic():
-        controller["joint_states_topic"] = sim_control_joint_states_topic()  # one joint state per tick
+    control_rate_topic = sim_control_joint_states_topic()
+    if control_rate_topic:
+        controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
     if run.controller == "oracle":
         controller["oracle_bag_path"] = str(run.bag)
         if run.base_topic:
@@ -314,14 +334,19 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         wall = t_stop - wall0
         sim_t = recorder.sim_time
         # Real-time factor of the run proper: from the first tick past 0 (process start-up excluded) to the end.
+        # The run proper ends with its last tick, not when the sim process exits (it first waits for its readers'
+        # acknowledgements, see sim_node's final_ack_timeout_s).
         rtf = None
-        if recorder.first_tick_wall is not None and t_stop > recorder.first_tick_wall:
-            rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_stop - recorder.first_tick_wall)
+        t_last = recorder.newest_tick_wall
+        if recorder.first_tick_wall is not None and t_last is not None and t_last > recorder.first_tick_wall:
+            rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_last - recorder.first_tick_wall)
         cpu_end.update(role_cpu(group))
         cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
         t_end = time.monotonic() + 0.5  # let the last messages of the run reach the recorder
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
+        if fault is None:
+            fault = recording_gap(recorder, run)
     finally:
         group.stop()
         if recorder is not None:

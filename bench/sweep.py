@@ -2,12 +2,13 @@
 
 Every point runs arm_mpc_controller.evaluation.closed_loop.run_closed_loop (gen3_sim's ArmOnMovingBase at 1 kHz
 on the bag's base motion, the Controller at 100 Hz, the observer core for 'mpc'; the nodes' lockstep timing)
-with the parameters of config/*.yaml and one change at a time from the defaults (a one-at-a-time grid around
-them: it runs in minutes, and shows each knob's own effect), plus DLS and the oracle as references. Writes a
-Markdown table and a PNG of mean position / attitude error against the MPC's CPU time per step.
+with the parameters of config/*.yaml and changes from its defaults (one knob at a time, and a few points of the
+Q_pos/Q_rot plane, whose knobs trade against each other), plus DLS and the oracle as references. Writes a Markdown
+table with each point's score (see score()), the lowest-scoring MPC point, and a PNG of mean position / attitude
+error against the MPC's CPU time per step.
 
-Usage: .venv/bin/python bench/sweep.py [--bag bags/open_sea_ss3] [--duration 15] [--warmup 3]
-       [--out /tmp/sweep] [--quick]   (--quick: fewer points, for a smoke run)
+Usage: .venv/bin/python bench/sweep.py [--bag bags/open_sea_ss3] [--duration 40] [--warmup 10]
+       [--out out/sweep] [--quick]   (--quick: fewer points, for a smoke run)
 """
 from __future__ import annotations
 
@@ -151,7 +152,7 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.set_ylabel(unit)
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
-    fig.suptitle("MPC sweep (one knob at a time from the defaults); orange DLS, green oracle, purple fixed T_m")
+    fig.suptitle("MPC sweep around the defaults; orange DLS, green oracle, purple fixed T_m")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -55,6 +55,8 @@ sim_node:
     noise_seed: 0
     # stop and exit 0 at this sim time [s]; 0 = run forever
     duration_s: 0.0
+    # at duration_s, wall seconds to wait until every reader acknowledged every message before exiting (a lagging reader's lost samples are re-sent only with a heartbeat)
+    final_ack_timeout_s: 10.0
     # sim seconds between /diagnostics
     diagnostics_period_s: 1.0
     # minimum wall seconds between two warnings of the same kind

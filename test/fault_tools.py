@@ -70,12 +70,10 @@ class Graph:
         self.duration_s = duration_s
         self.node_names = {"player": "player_node", "sim": "sim_node", "observer": "observer_node",
                            "controller": CONTROLLER_EXE[controller]}
-        ov = {r: {} for r in self.node_names}
-        ov["player"].update(bag_path=str(bag), mode=mode, duration_s=duration_s + 1.0, min_subscribers=3)
-        ov["sim"].update(mode=mode, duration_s=duration_s, base_motion_source="topics", lockstep_min_subscribers=3)
-        ov["controller"].update(controller=controller, mode=mode)
-        if rexp.sim_control_joint_states_topic():  # wired as run_experiment.py wires it
-            ov["controller"]["joint_states_topic"] = rexp.sim_control_joint_states_topic()
+        # The per-run parameters run_experiment.py gives its nodes (bag, mode, barriers, wiring), then the scenario's.
+        run = rexp.Run("fault", Path(bag), controller, duration_s, mode, self.out, domain, "")
+        per_node = rexp.run_overrides(run)
+        ov = {r: dict(per_node[n]["ros__parameters"]) for r, n in self.node_names.items()}
         for role, vals in (overrides or {}).items():
             ov[role].update(vals)
         self.params = self.out / "run_params.yaml"

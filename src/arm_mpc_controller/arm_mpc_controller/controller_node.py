@@ -301,7 +301,8 @@ class ControllerNode(Node):
         self._pose_max_ns = -1
         self._twist_max_ns = -1
         self._accel_max_ns = -1
-        self._needs_accel = v["predictor"] == "ca" and cfg.kind in ("mpc", "mpc_fixed_tm")  # lockstep waits for it
+        # Lockstep waits for the acceleration only when the law's predictor uses it (IK/DLS always get 'cv').
+        self._needs_accel = self.controller.predictor.name == "ca"
         self._base_fed_ns = -1
         self._base_wall = None
         self._wait_k = None
@@ -506,9 +507,13 @@ class ControllerNode(Node):
         if not self._base_complete(k):
             return
         self._feed_base(k)
-        if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
+        if not self._base_fresh(k):
             return  # a halt is coming: _compute decides it
         self._base_ahead = (k, self.controller.prepare_base(k * 1e-9))
+
+    def _base_fresh(self, k: int) -> bool:
+        """The law has a base sample no older than base_timeout_s at tick k (else _compute halts)."""
+        return self._base_fed_ns >= 0 and k - self._base_fed_ns <= self._base_timeout_ns
 
     def _base_complete(self, k: int) -> bool:
         """Every base sample <= k is in (each topic arrives in stamp order): pose and twist, and the
@@ -531,7 +536,7 @@ class ControllerNode(Node):
             return  # a halt: _compute decides it
         if self.controller.needs_base:
             self._feed_base(k)
-            if self._base_fed_ns < 0 or k - self._base_fed_ns > self._base_timeout_ns:
+            if not self._base_fresh(k):
                 return
         self._prepared = (k, self.controller.prepare(k * 1e-9, *js, base_view=self._base_view(k)))
 

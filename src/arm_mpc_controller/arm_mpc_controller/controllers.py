@@ -101,9 +101,7 @@ class PreparedStep:
     R0: np.ndarray | None = None
     J: np.ndarray | None = None           # 6x7, base_link axes
     u_posture: np.ndarray | None = None   # the null-space posture velocity (None: no posture task)
-    ref_base: tuple | None = None         # the reference at t seen from base_link (p, R, v, w)
-    p_ref_w: np.ndarray | None = None     # the reference at t in world
-    R_ref_w: np.ndarray | None = None
+    view: BaseView | None = None          # the base and the reference at t (prepare_base's)
     X_d: np.ndarray | None = None         # (N_p, 12) the MPC's reference over the horizon
 
 
@@ -226,7 +224,7 @@ class Controller:
         view = base_view if base_view is not None else self.prepare_base(t)
         p0, R0, J = self.model.fk_jacobian(q)
         prep = PreparedStep(t, q, qd, view.info, p0=p0, R0=R0, J=J, u_posture=self.posture_velocity(t, q),
-                            ref_base=view.ref_base, p_ref_w=view.p_ref_w, R_ref_w=view.R_ref_w)
+                            view=view)
         if self.mpc is not None:
             prep.X_d = build_X_d(*view.horizon_ref, R0)
         return prep
@@ -237,7 +235,7 @@ class Controller:
         if prep.rejected:
             return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
         J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd
-        p_ref_w, R_ref_w = prep.p_ref_w, prep.R_ref_w
+        p_ref_w, R_ref_w = prep.view.p_ref_w, prep.view.R_ref_w
         if self.mpc is not None:
             tm, src = self._choose_T_m(T_m)
             info["T_m_source"] = src
@@ -249,7 +247,7 @@ class Controller:
                         mpc_failures=self.mpc.failures, mpc_rejected_inputs=self.mpc.rejected_inputs,
                         fallback_reason=res.reason)
         else:
-            p_rb, R_rb, v_rb, w_rb = prep.ref_base
+            p_rb, R_rb, v_rb, w_rb = prep.view.ref_base
             e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
             u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, prep.u_posture), dtype=float)

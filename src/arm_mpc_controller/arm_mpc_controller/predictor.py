@@ -52,7 +52,7 @@ class PredictorParams:
     # Velocities over the horizon (the velocity part of X_d): 'twist' = an AR model of the measured twist itself,
     # started from the newest twist; 'pose' = the derivative of the predicted poses (also the fallback when the
     # samples carry no twist). 'twist' predicts the velocity 7x better at 0.2 s (bench/predictor.py), yet the
-    # closed loop is ~9 % worse with it on the open sea (run_experiment, bench/sweep.py): the MPC then gets
+    # closed loop is worse with it on the open sea (bench/sweep.py, README): perhaps because the MPC then gets
     # pose and velocity rows that disagree. Default 'pose' until that is understood.
     velocity_model: str = "pose"
 
@@ -126,7 +126,7 @@ class Predictor:
         """Append one base sample (stamp order). Returns False (and counts it) for non-finite or old samples.
 
         a_body (R^T p'', the bag's AccelStamped linear part) is kept for the constant-acceleration predictor
-        ('ca'); the others do not use it (bench/predictor.py: it does not beat the AR model, README).
+        ('ca'); the others do not use it (bench/predictor.py and bench/sweep.py compare them, README).
         """
         t = float(t)
         p = np.asarray(p, dtype=float).reshape(3)

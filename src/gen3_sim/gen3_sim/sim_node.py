@@ -78,6 +78,9 @@ PARAMS: dict[str, nu.Param] = {
     "noise_velocity_std": P(0.0, "joint velocity measurement noise std [rad/s]", nu.non_negative),
     "noise_seed": P(0, "seed of the measurement noise"),
     "duration_s": P(0.0, "stop and exit 0 at this sim time [s]; 0 = run forever", nu.non_negative),
+    "final_ack_timeout_s": P(10.0, "at duration_s, wall seconds to wait until every reader acknowledged every "
+                                   "message before exiting (a reader that lagged gets its lost samples re-sent "
+                                   "only with a reliability heartbeat, seconds later)", nu.non_negative),
     "diagnostics_period_s": P(1.0, "sim seconds between /diagnostics", nu.positive),
     "log_throttle_s": P(2.0, "minimum wall seconds between two warnings of the same kind", nu.positive),
     "pose_topic": P("/usv/pose", "base pose input (PoseStamped, world)"),
@@ -178,8 +181,8 @@ class SimNode(Node):
         self._tm_msg.header.frame_id = "T_m"
         self._tm_msg.name = self.names
         self._clock_msg = Clock()
-        # Lockstep start barrier: tick 0 goes out once /joint_states has its expected listeners (observer,
-        # controller, recorder), so nobody misses the start of a run.
+        # Start barrier (both modes): tick 0 goes out once the joint-state topics have their expected listeners
+        # (observer, controller, recorder), so nobody misses the start of a run.
         self._started = not p["lockstep_min_subscribers"] > 0  # the start-up barrier holds in both modes
         if self._started:
             self._publish_tick(initial=True)
@@ -456,7 +459,21 @@ class SimNode(Node):
             self._publish_diag()
             self.done = True
             if self._shutdown_when_done:
+                self._wait_for_readers()
                 rclpy.try_shutdown(context=self.context)
+
+    def _wait_for_readers(self):
+        """Before the process exits: every reader acknowledged every sample (reliable QoS). A lagging recorder can
+        lose samples to Fast DDS's shared-memory transport; they are repaired from the writer's history, which
+        exists only while this process does. Blocks: only at the end of a run of the process (never in-process)."""
+        from rclpy.duration import Duration
+
+        timeout = Duration(seconds=self.p["final_ack_timeout_s"])
+        pubs = [self.pub_js, self.pub_js_ctl, self.pub_ee, self.pub_tm, self.pub_clock, self.pub_diag]
+        unacked = [p.topic_name for p in pubs if p is not None and not p.wait_for_all_acked(timeout)]
+        if unacked:
+            self.get_logger().warning(f"exiting with unacknowledged samples on {', '.join(unacked)} after "
+                                      f"{self.p['final_ack_timeout_s']} s: a reader may have lost them")
 
     def _publish_js(self):
         # One message object, refilled: publish() serializes at once, and building a JointState and checking its

@@ -38,6 +38,8 @@ class Recorder(Node):
         self.mcap_path = self._writer.mcap_path
         self.sim_time_ns = 0
         self.messages = 0
+        self.newest_tick_wall = None  # wall time the newest /clock arrived (the run's end, for the real-time factor)
+        self.topic_counts: dict[str, int] = {}  # messages written per topic (the experiment checks completeness)
         # Wall time and sim time of the first /clock past 0: the run proper starts there (after start-up).
         self.first_tick_wall: float | None = None
         self.first_tick_sim_ns = 0
@@ -68,11 +70,14 @@ class Recorder(Node):
             if topic == "/clock":
                 from rclpy.serialization import deserialize_message
 
-                self.sim_time_ns = max(self.sim_time_ns, stamp_to_ns(deserialize_message(data, self._clock_type).clock))
+                ns = stamp_to_ns(deserialize_message(data, self._clock_type).clock)
+                if ns > self.sim_time_ns:
+                    self.sim_time_ns, self.newest_tick_wall = ns, time.monotonic()
                 if self.first_tick_wall is None and self.sim_time_ns > 0:
                     self.first_tick_wall, self.first_tick_sim_ns = time.monotonic(), self.sim_time_ns
             self._writer.write(topic, self.sim_time_ns, data)
             self.messages += 1
+            self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
 
         self._subs[topic] = self.create_subscription(cls, topic, on_msg, reliable_qos(), raw=True)
 
