@@ -126,6 +126,13 @@ def sim_control_joint_states_topic() -> str:
     return str(sim_config().get("control_joint_states_topic", ""))
 
 
+def sim_output_topics(overrides: dict | None = None) -> list[str]:
+    """The sim's topics the recording must hold from tick 0 on (the sim's start gate waits for them), from
+    config/gen3_sim.yaml and any parameter overrides of the sim."""
+    cfg = {**sim_config(), **(overrides or {})}
+    return [cfg[k] for k in ("clock_topic", "joint_states_topic", "ee_pose_topic", "true_time_constants_topic")]
+
+
 def recording_gap(recorder, run: Run) -> str | None:
     """None if the recording holds the sim's end-effector pose of every tick, else why not (one line).
 
@@ -137,8 +144,10 @@ def recording_gap(recorder, run: Run) -> str | None:
     got = recorder.topic_counts.get(topic, 0)
     if got >= ticks:
         return None
-    return (f"recording incomplete: {got} of {ticks} messages on {topic} reached the recorder (DDS lost them); "
-            "the metrics would be wrong, run again")
+    first = recorder.topic_first_ns.get(topic)
+    where = f", the first at sim time {first / 1e9:.2f} s" if first is not None else ""
+    return (f"recording incomplete: {got} of {ticks} messages on {topic} reached the recorder (DDS lost them"
+            f"{where}); the metrics would be wrong, run again")
 
 
 def run_overrides(run: Run) -> dict:
@@ -161,6 +170,7 @@ def run_overrides(run: Run) -> dict:
         "player_node": {"ros__parameters": player},
         "sim_node": {"ros__parameters": {"mode": run.mode, "duration_s": run.duration_s,
                                          "base_motion_source": "topics",
+                                         "start_gate_topic": START_GATE_TOPIC,
                                          # observer, controller and recorder listen before tick 0 goes out
                                          "lockstep_min_subscribers": 3}},
         "observer_node": {"ros__parameters": {}},
@@ -279,10 +289,15 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         executor = make_executor_for(context)
         recorder = Recorder(bag_out, context=context)
         executor.add_node(recorder)
+        gate = StartGate(context)
+        executor.add_node(gate.node)
+        nodes.append(gate.node)
         if in_process:
-            nodes = make_in_process_nodes(run, context)
-            for n in nodes:
+            sim_nodes = make_in_process_nodes(run, context)
+            nodes += sim_nodes
+            for n in sim_nodes:
                 executor.add_node(n)
+            fault = start_sim_gated(executor, recorder, group, gate, lambda: None)
         else:
             env = workspace_env(run.domain_id)
             # Everyone but the clock master first; the sim (which starts the run) once the recorder hears them
@@ -295,7 +310,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
             if fault is None:
                 pkg, exe, _node, cfg = NODES["sim"]
-                group.start("sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log")
+                fault = start_sim_gated(executor, recorder, group, gate, lambda: group.start(
+                    "sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log"))
         last_print = 0.0
         sim_done = fault is not None
         cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
@@ -403,6 +419,39 @@ def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
 STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command",
                   "/arm/reference_pose"]
 STARTUP_TIMEOUT_S = 90.0
+
+
+START_GATE_TOPIC = "/run_experiment/start_gate"
+
+
+class StartGate:
+    """The orchestrator's side of the sim's start_gate_topic: one latched std_msgs/Empty that lets tick 0 out."""
+
+    def __init__(self, context):
+        import rclpy
+        from std_msgs.msg import Empty
+
+        from gen3_sim.node_utils import latched_qos
+
+        self.node = rclpy.create_node("run_experiment", context=context)
+        self._pub = self.node.create_publisher(Empty, START_GATE_TOPIC, latched_qos())
+        self._msg = Empty()
+
+    def open(self) -> None:
+        self._pub.publish(self._msg)
+
+
+def start_sim_gated(executor, recorder, group: "ProcessGroup", gate: StartGate, start_sim, topics=None,
+                    timeout_s: float | None = None) -> str | None:
+    """Start the sim (start_sim()), wait until the recorder's subscriptions are matched to its publishers, then
+    open its start gate: the sim's own barrier sees only its writers' side of a match, and a recorder that
+    matches later drops what came before (once the first 2 s of a real-time run). A fault text, or None."""
+    start_sim()
+    fault = wait_for_publishers(executor, recorder, group, topics or sim_output_topics(),
+                                STARTUP_TIMEOUT_S if timeout_s is None else timeout_s)
+    if fault is None:
+        gate.open()
+    return fault
 
 
 def wait_for_publishers(executor, recorder, group: "ProcessGroup", topics, timeout_s: float) -> str | None:

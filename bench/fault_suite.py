@@ -7,7 +7,8 @@ and prints ONE JSON object (--json) or a table.
   bad_inputs_tried / _rejected_cleanly bad parameter files; refused with exit 2 and one line naming file and key
   commands_out_of_bounds              recorded commands beyond the joint velocity limits, all scenarios (must be 0)
   nan_published                       recorded messages holding NaN/inf, all scenarios (must be 0)
-  controller_loss_to_rest_s           sim seconds from the controller's last command to the arm at rest
+  controller_loss_to_rest_s           sim seconds from the controller's last command to the arm at rest (every
+                                      joint below 0.06 rad/s, and below 0.1 from then on: fault_tools.py)
 
 Usage: .venv/bin/python bench/fault_suite.py --json [--domain-base 61] [--out /tmp/fault_suite]
 """

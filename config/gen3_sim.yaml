@@ -13,6 +13,8 @@ sim_node:
     lockstep_input_timeout_s: 5.0
     # lockstep: tick 0 waits until /joint_states has this many subscribers and the end-effector pose one (0: start at once; run_experiment sets 3)
     lockstep_min_subscribers: 0
+    # if set, tick 0 also waits for a message (std_msgs/Empty, transient local) on this topic; run_experiment.py sets it and sends the message once its recorder's subscriptions are matched to the sim's publishers ('' = no gate)
+    start_gate_topic: ""
     # the same wait for tick 0, before any command was heard (the other nodes may still be starting)
     lockstep_startup_timeout_s: 60.0
     # q at t = 0 [rad], joint_1..joint_7

@@ -40,6 +40,10 @@ U_MAX = np.array([1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218])  # co
 # rad/s: every joint slower than this = at rest. Not 0: on a rolling deck the velocity servo (PI, T_i = 1 s) trims
 # the deck-induced torque slowly, leaving a few 0.01 rad/s of residual joint motion (5 % of the lowest limit).
 REST_VELOCITY = 0.06
+# rad/s: once at rest, the deck's residual motion stays below this. The residual swings with the waves (0.01 to
+# 0.045 rad/s seen in the open sea): judging rest by the last moment above REST_VELOCITY made the stop time depend
+# on the wave phase at the fault (0.2 to 0.74 s for the same stop).
+RESIDUAL_VELOCITY = 0.1
 CONTROLLER_EXE = {"mpc": "mpc_node", "ik": "ik_node", "dls": "dls_node"}
 BAGS = {"open_sea": ROOT / "bags" / "open_sea_ss3", "inner_bay": ROOT / "bags" / "inner_bay_ss1"}
 NAMES = [f"joint_{i}" for i in range(1, 8)]
@@ -76,6 +80,7 @@ class Graph:
         ov = {r: dict(per_node[n]["ros__parameters"]) for r, n in self.node_names.items()}
         for role, vals in (overrides or {}).items():
             ov[role].update(vals)
+        self.sim_topics = rexp.sim_output_topics(ov["sim"])
         self.params = self.out / "run_params.yaml"
         self.params.write_text(yaml.safe_dump({self.node_names[r]: {"ros__parameters": v} for r, v in ov.items()}))
         self.env = rexp.workspace_env(domain)
@@ -84,6 +89,7 @@ class Graph:
         self.recorder = None
         self.executor = None
         self.extra = []
+        self.gate = None
         self.restarts = 0
 
     def command(self, role: str) -> list[str]:
@@ -103,6 +109,8 @@ class Graph:
         self.executor = rexp.make_executor_for(self.context)
         self.recorder = Recorder(self.out / "recording", context=self.context)
         self.executor.add_node(self.recorder)
+        self.gate = rexp.StartGate(self.context)
+        self.executor.add_node(self.gate.node)
         for factory in extra_nodes:
             node = factory(self.context)
             self.extra.append(node)
@@ -111,9 +119,11 @@ class Graph:
             self.group.start(role, self.command(role), self.env, self.out / f"{role}.log")
         fault = rexp.wait_for_publishers(self.executor, self.recorder, self.group,
                                          startup_topics or rexp.STARTUP_TOPICS, 120.0)
+        if fault is None:
+            fault = rexp.start_sim_gated(self.executor, self.recorder, self.group, self.gate, lambda: self.group.start(
+                "sim", self.command("sim"), self.env, self.out / "sim.log"), self.sim_topics, 120.0)
         if fault:
             raise RuntimeError(fault)
-        self.group.start("sim", self.command("sim"), self.env, self.out / "sim.log")
 
     @property
     def sim_time(self) -> float:
@@ -157,7 +167,7 @@ class Graph:
         self.group.stop()
         if self.recorder is not None:
             self.recorder.close()
-        for n in self.extra:
+        for n in [*self.extra, *([self.gate.node] if self.gate is not None else [])]:
             n.destroy_node()
         if self.context is not None:
             rclpy.try_shutdown(context=self.context)
@@ -314,19 +324,21 @@ def _floats(m) -> list[float]:
 
 
 def rest_time_after(rec: Recording, t_loss: float) -> float | None:
-    """Sim seconds from t_loss until every later joint state shows all joints slower than REST_VELOCITY."""
+    """Sim seconds from t_loss until the arm is at rest: all joints slower than REST_VELOCITY, and after that
+    never faster than RESIDUAL_VELOCITY (the deck's residual motion under a zero command stays below it; a
+    resumed motion does not). None if that never happens in the recording."""
     t, qd = rec.joint("/joint_states", "velocity")
     order = np.argsort(t, kind="stable")
     t, qd = t[order], qd[order]
     after = t > t_loss
     if not after.any():
         return None
-    moving = np.max(np.abs(qd[after]), axis=1) >= REST_VELOCITY
+    speed = np.max(np.abs(qd[after]), axis=1)
     ta = t[after]
-    if moving[-1]:
-        return None  # still moving at the end of the recording
-    last_moving = np.flatnonzero(moving)
-    return float((ta[last_moving[-1] + 1] if last_moving.size else ta[0]) - t_loss)
+    slow = np.flatnonzero(speed < REST_VELOCITY)
+    if not slow.size or np.any(speed[slow[0]:] >= RESIDUAL_VELOCITY):
+        return None
+    return float(ta[slow[0]] - t_loss)
 
 
 def _diag_num(entry, key, default=0.0) -> float:

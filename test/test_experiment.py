@@ -90,8 +90,6 @@ def test_multi_process_runs_are_deterministic_and_leave_nothing_behind(tmp_path)
     assert rows[0] == rows[1]
 
 
-@pytest.mark.skip(reason="issue 7 open: in real time the recorder can lose half the sim's end-effector poses "
-                         "(199 of 401 once), which run_experiment now reports as a fault instead of wrong metrics")
 def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     # Real time: the sim paces /clock on the wall clock and the player follows it (one clock, not two started
     # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
@@ -149,9 +147,12 @@ def test_a_recording_that_lost_end_effector_poses_is_a_fault(tmp_path):
     # DDS can lose a lagging recorder's samples; metrics from such a recording would be silently wrong.
     class Rec:
         topic_counts = {"/arm/end_effector_pose": 201}
+        topic_first_ns = {"/arm/end_effector_pose": 0}
 
     run = run_experiment.Run("inner_bay", ROOT / "bags" / "inner_bay_ss1", "mpc", 2.0, "lockstep", tmp_path, 1, "")
     assert run_experiment.recording_gap(Rec(), run) is None
     Rec.topic_counts = {"/arm/end_effector_pose": 82}
+    Rec.topic_first_ns = {"/arm/end_effector_pose": 1_190_000_000}
     msg = run_experiment.recording_gap(Rec(), run)
     assert msg.startswith("recording incomplete: 82 of 201") and "\n" not in msg
+    assert "the first at sim time 1.19 s" in msg, msg  # a late match, not a loss mid-run

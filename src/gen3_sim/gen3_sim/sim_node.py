@@ -49,6 +49,9 @@ PARAMS: dict[str, nu.Param] = {
                                   "have this many subscribers together, and the end-effector pose one (0: start "
                                   "at once)", lambda v: None if isinstance(v, int) and v >= 0
                                   else "an integer >= 0"),
+    "start_gate_topic": P("", "if set, tick 0 also waits for a message (std_msgs/Empty, transient local) on this "
+                          "topic; run_experiment.py sends it once its recorder's subscriptions are matched to the "
+                          "sim's publishers ('' = no gate)"),
     "lockstep_startup_timeout_s": P(60.0, "the same wait for tick 0, before any command was heard (the other "
                                     "nodes may still be starting)", nu.positive),
     "initial_joint_positions": P(list(Q_HOME), "q at t = 0 [rad], joint_1..joint_7", nu.each(_number, 7)),
@@ -183,7 +186,14 @@ class SimNode(Node):
         self._clock_msg = Clock()
         # Start barrier (both modes): tick 0 goes out once the joint-state topics have their expected listeners
         # (observer, controller, recorder), so nobody misses the start of a run.
-        self._started = not p["lockstep_min_subscribers"] > 0  # the start-up barrier holds in both modes
+        # The subscriber count is the writer's view of a match; a reader (the recorder) may match the writer
+        # later and drop what came before, so an orchestrator that records can hold tick 0 with a gate too.
+        self._gate_open = not p["start_gate_topic"]
+        if not self._gate_open:
+            from std_msgs.msg import Empty
+
+            self.create_subscription(Empty, p["start_gate_topic"], self._on_gate, nu.latched_qos())
+        self._started = not p["lockstep_min_subscribers"] > 0 and self._gate_open  # holds in both modes
         if self._started:
             self._publish_tick(initial=True)
         self._wall_progress = time.monotonic()
@@ -407,10 +417,19 @@ class SimNode(Node):
             if time.monotonic() > budget_end:
                 return
 
+    def _on_gate(self, _msg):
+        self._gate_open = True
+        if self.lockstep:
+            self._pump()
+
     def _start_when_matched(self) -> bool:
-        """The start-up barrier (both modes): True once tick 0 went out, which it does when the readers are there."""
+        """The start-up barrier (both modes): True once tick 0 went out, which it does when the readers are there
+        (and the start gate, if any, opened)."""
         if self._started:
             return True
+        if not self._gate_open:
+            self._wall_progress = self._wall_resend = time.monotonic()
+            return False
         # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
         # must be matched too, or a recording would miss the first ticks.
         js_readers = self.pub_js.get_subscription_count() + (

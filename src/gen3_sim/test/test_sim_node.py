@@ -116,6 +116,24 @@ def test_control_rate_topic_carries_the_tick_joint_states_only():
     assert first_seen == sorted(first_seen) and len(first_seen) == 201
 
 
+def test_start_gate_holds_tick_0_until_its_message():
+    from std_msgs.msg import Empty
+
+    sim = SimNode({"base_motion_source": "builtin", "duration_s": 0.05, "start_gate_topic": "/test/start_gate"})
+    dummy = Dummy(sim.names)
+    gate = rclpy.create_node("gate")
+    pub = gate.create_publisher(Empty, "/test/start_gate", nu.latched_qos())
+    try:
+        assert not spin([sim, dummy.node, gate], lambda: dummy.js, timeout=1.0)  # matched, but the gate is shut
+        assert sim.steps == 0
+        pub.publish(Empty())
+        assert spin([sim, dummy.node, gate], lambda: sim.done and dummy.ee and dummy.ee[-1] >= 50_000_000)
+    finally:
+        for n in (sim, dummy.node, gate):
+            n.destroy_node()
+    assert min(s for s, _, _ in dummy.js) == 0 and sorted(set(dummy.ee))[0] == 0  # from tick 0 on
+
+
 def _trajectory(js):
     # one row per stamp (resends duplicate a stamp with identical content)
     d = {}

@@ -40,6 +40,7 @@ class Recorder(Node):
         self.messages = 0
         self.newest_tick_wall = None  # wall time the newest /clock arrived (the run's end, for the real-time factor)
         self.topic_counts: dict[str, int] = {}  # messages written per topic (the experiment checks completeness)
+        self.topic_first_ns: dict[str, int] = {}  # sim time (newest /clock) when each topic's first message came
         # Wall time and sim time of the first /clock past 0: the run proper starts there (after start-up).
         self.first_tick_wall: float | None = None
         self.first_tick_sim_ns = 0
@@ -77,7 +78,10 @@ class Recorder(Node):
                     self.first_tick_wall, self.first_tick_sim_ns = time.monotonic(), self.sim_time_ns
             self._writer.write(topic, self.sim_time_ns, data)
             self.messages += 1
-            self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
+            n = self.topic_counts.get(topic, 0)
+            if n == 0:
+                self.topic_first_ns[topic] = self.sim_time_ns
+            self.topic_counts[topic] = n + 1
 
         self._subs[topic] = self.create_subscription(cls, topic, on_msg, reliable_qos(), raw=True)
 
