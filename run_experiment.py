@@ -358,9 +358,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_last - recorder.first_tick_wall)
         cpu_end.update(role_cpu(group))
         cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
-        t_end = time.monotonic() + 0.5  # let the last messages of the run reach the recorder
-        while time.monotonic() < t_end:
-            executor.spin_once(timeout_sec=0.05)
+        drain_recorder(executor, recorder)
         if fault is None:
             fault = recording_gap(recorder, run)
     finally:
@@ -405,6 +403,17 @@ def exit_text(code: int | None) -> str:
         except ValueError:
             return f"was killed by signal {-code}"
     return f"exited with code {code}"
+
+
+def drain_recorder(executor, recorder, quiet_s: float = 0.5, cap_s: float = 10.0) -> None:
+    """Spin until no message reached the recorder for quiet_s (at most cap_s): a recorder that lagged still
+    has messages queued when the sim exits, and closing it then would drop them."""
+    t_cap = time.monotonic() + cap_s
+    last_n, t_quiet = recorder.messages, time.monotonic() + quiet_s
+    while time.monotonic() < min(t_quiet, t_cap):
+        executor.spin_once(timeout_sec=0.05)
+        if recorder.messages != last_n:
+            last_n, t_quiet = recorder.messages, time.monotonic() + quiet_s
 
 
 def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
