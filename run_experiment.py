@@ -130,7 +130,9 @@ def sim_output_topics(overrides: dict | None = None) -> list[str]:
     """The sim's topics the recording must hold from tick 0 on (the sim's start gate waits for them), from
     config/gen3_sim.yaml and any parameter overrides of the sim."""
     cfg = {**sim_config(), **(overrides or {})}
-    return [cfg[k] for k in ("clock_topic", "joint_states_topic", "ee_pose_topic", "true_time_constants_topic")]
+    keys = ("clock_topic", "joint_states_topic", "control_joint_states_topic", "ee_pose_topic",
+            "true_time_constants_topic")
+    return [cfg[k] for k in keys if cfg.get(k)]
 
 
 def recording_gap(recorder, run: Run) -> str | None:
@@ -287,7 +289,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
     recorder = None
     try:
         executor = make_executor_for(context)
-        recorder = Recorder(bag_out, context=context)
+        recorder = Recorder(bag_out, context=context, transient_local_topics=sim_output_topics())
         executor.add_node(recorder)
         gate = StartGate(context)
         executor.add_node(gate.node)

@@ -107,7 +107,7 @@ class Graph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=self.domain)
         self.executor = rexp.make_executor_for(self.context)
-        self.recorder = Recorder(self.out / "recording", context=self.context)
+        self.recorder = Recorder(self.out / "recording", context=self.context, transient_local_topics=self.sim_topics)
         self.executor.add_node(self.recorder)
         self.gate = rexp.StartGate(self.context)
         self.executor.add_node(self.gate.node)

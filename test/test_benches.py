@@ -52,6 +52,14 @@ def test_predictor_bench_scores_the_three_predictors(bag):
         assert scored[name]["predictions"] > 0 and len(scored[name]["pose"]["position"]) == 4
 
 
+def test_ik_gain_bench_scores_each_scale_and_seed(tmp_path):
+    r = run_bench("ik_gain.py", "--seeds", "1", "--scales", "1.0,0.5", "--duration", "1.5", "--warmup", "0.5",
+                  "--out", str(tmp_path))
+    assert set(r["scales"]) == {"1.0", "0.5"} and r["gains_at_scale_1"]["ik_gain_pos"] > 0
+    for row in r["scales"].values():
+        assert row["worst"] == "seed1" and row["seed1"]["pos_cm"] > 0
+
+
 def test_sweep_quick_writes_its_table_and_names_the_best_point(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "bench" / "sweep.py"), "--quick", "--duration", "1.5",
                         "--warmup", "0.5", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,

@@ -215,11 +215,18 @@ def ns_to_stamp(ns: int):
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
-def reliable_qos(depth: int = 1000):
-    """Reliable, in-order, deep enough that a lockstep tick never drops a sample."""
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+def reliable_qos(depth: int = 1000, transient_local: bool = False):
+    """Reliable, in-order, deep enough that a lockstep tick never drops a sample.
 
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+    transient_local: the writer hands its history (up to depth) to a reader that matches late. A writer's match
+    with a reader and the reader's with the writer happen apart; whatever was sent between them is lost to a
+    volatile reader (a recording once missed its tick 0 with both sides reported matched before it). The sim
+    offers its outputs this way, and the recorder asks for them this way; volatile readers still match.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
 
 
 def latched_qos():

@@ -22,6 +22,7 @@ KNOWN_TOPICS = {
     "/usv/accel": "geometry_msgs/msg/AccelStamped",
     "/usv/imu": "sensor_msgs/msg/Imu",
     "/joint_states": "sensor_msgs/msg/JointState",
+    "/joint_states/control_rate": "sensor_msgs/msg/JointState",
     "/arm/joint_velocity_command": "sensor_msgs/msg/JointState",
     "/uncertainty_observer/time_constants": "sensor_msgs/msg/JointState",
     "/gen3_sim/true_time_constants": "sensor_msgs/msg/JointState",
@@ -32,8 +33,13 @@ KNOWN_TOPICS = {
 
 
 class Recorder(Node):
-    def __init__(self, out_path: str | Path, context=None, discover_period_s: float = 0.25):
+    def __init__(self, out_path: str | Path, context=None, discover_period_s: float = 0.25,
+                 transient_local_topics=()):
+        """transient_local_topics: topics whose publishers offer transient local durability (the sim's outputs):
+        subscribed that way, the recording gets their messages from the first on even if the match came late.
+        (A transient-local subscription does not match a volatile publisher: only name topics that offer it.)"""
         super().__init__("recorder", context=context)
+        self._transient_local = set(transient_local_topics)
         self._writer = BagWriter(out_path)
         self.mcap_path = self._writer.mcap_path
         self.sim_time_ns = 0
@@ -83,7 +89,8 @@ class Recorder(Node):
                 self.topic_first_ns[topic] = self.sim_time_ns
             self.topic_counts[topic] = n + 1
 
-        self._subs[topic] = self.create_subscription(cls, topic, on_msg, reliable_qos(), raw=True)
+        qos = reliable_qos(transient_local=topic in self._transient_local)
+        self._subs[topic] = self.create_subscription(cls, topic, on_msg, qos, raw=True)
 
     def matched_publishers(self, topic: str) -> int:
         """Publishers matched to this recorder's own subscription (discovery alone is not a match yet)."""

@@ -40,11 +40,14 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
-                    sim_kwargs: dict | None = None, observer_params=None, model=None) -> ClosedLoopResult:
+                    sim_kwargs: dict | None = None, observer_params=None, model=None,
+                    trace: list | None = None) -> ClosedLoopResult:
     """Run ``config`` (a ControllerConfig) on ``track`` (a BaseMotionTrack) for ``duration_s`` sim seconds.
 
     sim_kwargs: keyword arguments of ArmOnMovingBase (q0, dt, T_m, T_i, armature, ...; base offset defaults to
     the controller's). observer_params: ObserverParams for the laws that use T_m (default: its defaults).
+    trace: a list that gets one (t_k, q, u, position error [m], attitude error [rad]) per tick, warm-up included
+    (for investigations: where a law loses the reference, and in which posture).
     """
     from gen3_sim.dynamics import ArmOnMovingBase, BaseState
     from gen3_sim.model import load_gen3_model
@@ -104,9 +107,12 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         out = ctl.step(t_k, q, qd, T_m)
         cpu.append(time.process_time() - c0)
         statuses[out.status] = statuses.get(out.status, 0) + 1
-        if t_k >= warmup_s - 1e-9:
+        if t_k >= warmup_s - 1e-9 or trace is not None:
             p_w, R_w = arm.ee_pose_world(base_at(t_k))
             e_p, e_r = pose_errors(p_w, R_w, out.p_ref_world, out.R_ref_world)
+            if trace is not None:
+                trace.append((t_k, q.copy(), out.u.copy(), e_p, e_r))
+        if t_k >= warmup_s - 1e-9:
             pos_err.append(e_p)
             att_err.append(e_r)
             if obs is not None:
