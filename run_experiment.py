@@ -318,13 +318,19 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         sim_done = fault is not None
         cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
         cpu_end: dict[str, float] = {}
+        next_check = 0.0
         while not sim_done:
             executor.spin_once(timeout_sec=0.05)
+            wall = time.monotonic() - wall0
+            # The graph's state every PROCESS_CHECK_S, not after every message: polling the four children once
+            # per recorded message (about 2000 a sim second) was a third of this process's CPU.
+            if wall < next_check:
+                continue
+            next_check = wall + PROCESS_CHECK_S
             if cpu0 is None and recorder.first_tick_wall is not None:
                 cpu0 = role_cpu(group)
             if cpu0 is not None and group.exited_unreaped():
                 cpu_end.update(role_cpu(group))  # a node that just ended: read its CPU before poll() reaps it
-            wall = time.monotonic() - wall0
             if in_process:
                 sim_done = any(getattr(n, "finished", False) for n in nodes)
             else:
@@ -430,6 +436,7 @@ def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
 STARTUP_TOPICS = ["/usv/pose", "/uncertainty_observer/time_constants", "/arm/joint_velocity_command",
                   "/arm/reference_pose"]
 STARTUP_TIMEOUT_S = 90.0
+PROCESS_CHECK_S = 0.02  # wall seconds between two looks at the child processes and the run's progress
 
 
 START_GATE_TOPIC = "/run_experiment/start_gate"
@@ -455,8 +462,8 @@ class StartGate:
 def start_sim_gated(executor, recorder, group: "ProcessGroup", gate: StartGate, start_sim, topics=None,
                     timeout_s: float | None = None) -> str | None:
     """Start the sim (start_sim()), wait until the recorder's subscriptions are matched to its publishers, then
-    open its start gate: the sim's own barrier sees only its writers' side of a match, and a recorder that
-    matches later drops what came before (once the first 2 s of a real-time run). A fault text, or None."""
+    open its start gate: the sim's own barrier sees only its writers' side of a match, and what a writer sends
+    before the reader's side matched too is lost to a volatile reader (README, Robustness). A fault text, or None."""
     start_sim()
     fault = wait_for_publishers(executor, recorder, group, topics or sim_output_topics(),
                                 STARTUP_TIMEOUT_S if timeout_s is None else timeout_s)

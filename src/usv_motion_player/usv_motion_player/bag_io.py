@@ -168,19 +168,22 @@ class BagWriter:
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._counts: dict[str, int] = {}
+        self._qos: dict[str, dict] = {}  # offered QoS per topic, as metadata.yaml and the channel record say
         self._classes: dict[str, object] = {}
         self._t0: int | None = None
         self._t1: int | None = None
         self.compression = compression
 
-    def add_topic(self, topic: str, type_name: str) -> None:
+    def add_topic(self, topic: str, type_name: str, durability: str = "volatile") -> None:
+        """Register a topic; durability is the offered QoS written into its metadata (what a replay offers)."""
         if topic in self._channels:
             return
         short = short_type(type_name)
         schema_id = self._writer.register_schema(
             name=full_type(short), encoding="ros2msg", data=message_definition(short).encode()
         )
-        qos_yaml = yaml.safe_dump([DEFAULT_QOS], sort_keys=False)
+        self._qos[topic] = {**DEFAULT_QOS, "durability": durability}
+        qos_yaml = yaml.safe_dump([self._qos[topic]], sort_keys=False)
         self._channels[topic] = self._writer.register_channel(
             topic=topic, message_encoding="cdr", schema_id=schema_id,
             metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash(short)},
@@ -224,7 +227,7 @@ class BagWriter:
             topics.append({
                 "topic_metadata": {
                     "name": topic, "type": self._types[topic], "serialization_format": "cdr",
-                    "offered_qos_profiles": [copy.deepcopy(DEFAULT_QOS)],
+                    "offered_qos_profiles": [copy.deepcopy(self._qos[topic])],
                     "type_description_hash": type_hash(self._types[topic]),
                 },
                 "message_count": n,

@@ -71,7 +71,8 @@ class Recorder(Node):
             self.get_logger().warning(f"not recording {topic}: unknown type {type_name}")
             self._subs[topic] = None
             return
-        self._writer.add_topic(topic, type_name)
+        latched = topic in self._transient_local
+        self._writer.add_topic(topic, type_name, "transient_local" if latched else "volatile")
 
         def on_msg(data: bytes, topic=topic):
             if topic == "/clock":
@@ -89,7 +90,7 @@ class Recorder(Node):
                 self.topic_first_ns[topic] = self.sim_time_ns
             self.topic_counts[topic] = n + 1
 
-        qos = reliable_qos(transient_local=topic in self._transient_local)
+        qos = reliable_qos(transient_local=latched)
         self._subs[topic] = self.create_subscription(cls, topic, on_msg, qos, raw=True)
 
     def matched_publishers(self, topic: str) -> int:
