@@ -11,3 +11,6 @@ for pkg in sorted((ROOT / "src").iterdir()):
 # DDS: a test run must not hear other processes. `make test` picks a domain per run; a bare `pytest` gets one too.
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200 + 1))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# The workspace's Fast DDS profile (50 ms reliability heartbeats, config/fastdds.xml says why), as run_experiment.py
+# gives its nodes; set before any test makes a DDS participant.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds.xml"))

@@ -51,6 +51,10 @@ class ExperimentError(RuntimeError):
 # --------------------------------------------------------------------------------------------------
 
 
+FASTDDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"  # the name Fast DDS 2.x (ROS 2 Jazzy) reads
+FASTDDS_PROFILE = CONFIG / "fastdds.xml"
+
+
 def workspace_env(domain_id: int | None = None) -> dict[str, str]:
     """The environment of `source install/setup.bash`, computed (so no shell is needed), plus DDS isolation."""
     if not INSTALL.is_dir():
@@ -65,6 +69,7 @@ def workspace_env(domain_id: int | None = None) -> dict[str, str]:
         [str(p) for p in pkgs] + ([env["AMENT_PREFIX_PATH"]] if env.get("AMENT_PREFIX_PATH") else [])
     )
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault(FASTDDS_PROFILE_ENV, str(FASTDDS_PROFILE))  # 50 ms reliability heartbeats (the file says why)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env["PYTHONUNBUFFERED"] = "1"
@@ -78,6 +83,7 @@ def use_workspace_in_this_process() -> None:
         if p and p not in sys.path:
             sys.path.insert(0, p)
     os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
+    os.environ.setdefault(FASTDDS_PROFILE_ENV, env[FASTDDS_PROFILE_ENV])  # read when the first participant is made
 
 
 def executable(package: str, exe: str) -> Path:
