@@ -141,6 +141,13 @@ def sim_output_topics(overrides: dict | None = None) -> list[str]:
     return [cfg[k] for k in keys if cfg.get(k)]
 
 
+def sim_evaluation_topics(overrides: dict | None = None) -> list[str]:
+    """The sim's topics only the evaluation reads (true end-effector pose, true T_m): offered transient local,
+    and recorded so (see Recorder)."""
+    cfg = {**sim_config(), **(overrides or {})}
+    return [cfg["ee_pose_topic"], cfg["true_time_constants_topic"]]
+
+
 def recording_gap(recorder, run: Run) -> str | None:
     """None if the recording holds the sim's end-effector pose of every tick, else why not (one line).
 
@@ -295,7 +302,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
     recorder = None
     try:
         executor = make_executor_for(context)
-        recorder = Recorder(bag_out, context=context, transient_local_topics=sim_output_topics())
+        recorder = Recorder(bag_out, context=context, transient_local_topics=sim_evaluation_topics())
         executor.add_node(recorder)
         gate = StartGate(context)
         executor.add_node(gate.node)

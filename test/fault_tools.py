@@ -80,6 +80,7 @@ class Graph:
         ov = {r: dict(per_node[n]["ros__parameters"]) for r, n in self.node_names.items()}
         for role, vals in (overrides or {}).items():
             ov[role].update(vals)
+        self.sim_overrides = ov["sim"]
         self.sim_topics = rexp.sim_output_topics(ov["sim"])
         self.params = self.out / "run_params.yaml"
         self.params.write_text(yaml.safe_dump({self.node_names[r]: {"ros__parameters": v} for r, v in ov.items()}))
@@ -107,7 +108,8 @@ class Graph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=self.domain)
         self.executor = rexp.make_executor_for(self.context)
-        self.recorder = Recorder(self.out / "recording", context=self.context, transient_local_topics=self.sim_topics)
+        self.recorder = Recorder(self.out / "recording", context=self.context,
+                                 transient_local_topics=rexp.sim_evaluation_topics(self.sim_overrides))
         self.executor.add_node(self.recorder)
         self.gate = rexp.StartGate(self.context)
         self.executor.add_node(self.gate.node)

@@ -221,7 +221,9 @@ def reliable_qos(depth: int = 1000, transient_local: bool = False):
     transient_local: the writer hands its history (up to depth) to a reader that matches late. A writer's match
     with a reader and the reader's with the writer happen apart; whatever was sent between them is lost to a
     volatile reader (a recording once missed its tick 0 with both sides reported matched before it). The sim
-    offers its outputs this way, and the recorder asks for them this way; volatile readers still match.
+    offers its evaluation outputs (end-effector pose, true T_m) this way and the recorder asks for them this way;
+    volatile readers still match, but a late one may be handed that history too, so no control input is offered
+    so.
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

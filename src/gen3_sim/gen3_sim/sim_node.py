@@ -160,16 +160,19 @@ class SimNode(Node):
         self._warn_t: dict[str, float] = {}
         self._next_diag_ns = 0
         qos = nu.reliable_qos()
-        out_qos = nu.reliable_qos(transient_local=True)  # a recorder that matches late still gets tick 0 on
-        self.pub_js = self.create_publisher(JointState, p["joint_states_topic"], out_qos)
+        # The evaluation's topics (nobody controls from them) are offered transient local: a recorder that matches
+        # late still gets them from tick 0 on. Not the joint states or /clock: a controller or observer that
+        # (re)starts mid-run would be handed up to a second of old samples first.
+        eval_qos = nu.reliable_qos(transient_local=True)
+        self.pub_js = self.create_publisher(JointState, p["joint_states_topic"], qos)
         # The controllers need one joint state per tick, not ten: on their own topic they are not woken for the
         # nine between ticks (a cross-process delivery costs about as much CPU as a physics step here).
-        self.pub_js_ctl = (self.create_publisher(JointState, p["control_joint_states_topic"], out_qos)
+        self.pub_js_ctl = (self.create_publisher(JointState, p["control_joint_states_topic"], qos)
                            if p["control_joint_states_topic"] else None)
-        self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], out_qos)
-        self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], out_qos)
+        self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], eval_qos)
+        self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], eval_qos)
         self.pub_diag = self.create_publisher(nu_diag_type(), p["diagnostics_topic"], qos)
-        self.pub_clock = self.create_publisher(Clock, p["clock_topic"], out_qos)
+        self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos)
         self.create_subscription(JointState, p["command_topic"], self._on_command, qos)
         if self.builtin is None:
             self.create_subscription(PoseStamped, p["pose_topic"], lambda m: self._on_base(m, "pose"), qos)
