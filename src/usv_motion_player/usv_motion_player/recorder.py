@@ -35,8 +35,9 @@ KNOWN_TOPICS = {
 class Recorder(Node):
     def __init__(self, out_path: str | Path, context=None, discover_period_s: float = 0.25,
                  transient_local_topics=()):
-        """transient_local_topics: topics whose publishers offer transient local durability (the sim's outputs):
-        subscribed that way, the recording gets their messages from the first on even if the match came late.
+        """transient_local_topics: topics whose publishers offer transient local durability (the sim's evaluation
+        outputs): subscribed that way, the recording gets their messages from the first on even if the match came
+        late.
         (A transient-local subscription does not match a volatile publisher: only name topics that offer it.)"""
         super().__init__("recorder", context=context)
         self._transient_local = set(transient_local_topics)
