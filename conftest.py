@@ -13,4 +13,6 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200 + 1))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 # The workspace's Fast DDS profile (50 ms reliability heartbeats, config/fastdds.xml says why), as run_experiment.py
 # gives its nodes; set before any test makes a DDS participant.
-os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds.xml"))
+from run_experiment import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV  # noqa: E402
+
+os.environ.setdefault(FASTDDS_PROFILE_ENV, str(FASTDDS_PROFILE))

@@ -119,11 +119,13 @@ class Run:
         return CONTROLLER_EXE[self.controller]
 
 
-def sim_config() -> dict:
-    """config/gen3_sim.yaml's sim_node parameters (what the orchestrator needs to know of the sim)."""
+def sim_config(overrides: dict | None = None) -> dict:
+    """config/gen3_sim.yaml's sim_node parameters (what the orchestrator needs to know of the sim), with any
+    parameter overrides of the sim on top."""
     import yaml
 
-    return yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"]
+    return {**yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"],
+            **(overrides or {})}
 
 
 def sim_control_joint_states_topic() -> str:
@@ -135,7 +137,7 @@ def sim_control_joint_states_topic() -> str:
 def sim_output_topics(overrides: dict | None = None) -> list[str]:
     """The sim's topics the recording must hold from tick 0 on (the sim's start gate waits for them), from
     config/gen3_sim.yaml and any parameter overrides of the sim."""
-    cfg = {**sim_config(), **(overrides or {})}
+    cfg = sim_config(overrides)
     keys = ("clock_topic", "joint_states_topic", "control_joint_states_topic", "ee_pose_topic",
             "true_time_constants_topic")
     return [cfg[k] for k in keys if cfg.get(k)]
@@ -144,7 +146,7 @@ def sim_output_topics(overrides: dict | None = None) -> list[str]:
 def sim_evaluation_topics(overrides: dict | None = None) -> list[str]:
     """The sim's topics only the evaluation reads (true end-effector pose, true T_m): offered transient local,
     and recorded so (see Recorder)."""
-    cfg = {**sim_config(), **(overrides or {})}
+    cfg = sim_config(overrides)
     return [cfg["ee_pose_topic"], cfg["true_time_constants_topic"]]
 
 
@@ -154,8 +156,9 @@ def recording_gap(recorder, run: Run) -> str | None:
     The metrics come from those poses: a recording that lost some (a lagging recorder whose samples DDS never
     re-sent) would give silently wrong numbers, so the run fails instead.
     """
-    topic = "/arm/end_effector_pose"
-    ticks = int(round(run.duration_s / float(sim_config()["control_period"]))) + 1
+    cfg = sim_config()
+    topic = cfg["ee_pose_topic"]
+    ticks = int(round(run.duration_s / float(cfg["control_period"]))) + 1
     got = recorder.topic_counts.get(topic, 0)
     if got >= ticks:
         return None

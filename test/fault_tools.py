@@ -169,8 +169,10 @@ class Graph:
         self.group.stop()
         if self.recorder is not None:
             self.recorder.close()
-        for n in [*self.extra, *([self.gate.node] if self.gate is not None else [])]:
+        for n in self.extra:
             n.destroy_node()
+        if self.gate is not None:
+            self.gate.node.destroy_node()
         if self.context is not None:
             rclpy.try_shutdown(context=self.context)
         return Path(self.recorder.mcap_path) if self.recorder is not None else None

@@ -68,7 +68,7 @@ def test_tools_answer_help(pkg, exe, env):
 
 def test_the_fastdds_profile_loads_without_parser_errors():
     # A profile Fast DDS cannot parse is reported on stderr and then ignored: the heartbeats would silently be 3 s.
-    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(ROOT / "config" / "fastdds.xml"))
+    env = dict(os.environ, **{run_experiment.FASTDDS_PROFILE_ENV: str(run_experiment.FASTDDS_PROFILE)})
     code = ("import rclpy; from std_msgs.msg import Empty; rclpy.init(); n = rclpy.create_node('profile_check'); "
             "n.create_publisher(Empty, '/profile_check', 10); n.destroy_node(); rclpy.shutdown()")
     p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)

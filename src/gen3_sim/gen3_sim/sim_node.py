@@ -431,14 +431,12 @@ class SimNode(Node):
         (and the start gate, if any, opened)."""
         if self._started:
             return True
-        if not self._gate_open:
-            self._wall_progress = self._wall_resend = time.monotonic()
-            return False
         # The end-effector pose is the evaluation's (a recorder's) topic: with a start barrier at all, it
         # must be matched too, or a recording would miss the first ticks.
         js_readers = self.pub_js.get_subscription_count() + (
             self.pub_js_ctl.get_subscription_count() if self.pub_js_ctl is not None else 0)
-        if js_readers < self.p["lockstep_min_subscribers"] or self.pub_ee.get_subscription_count() < 1:
+        if (not self._gate_open or js_readers < self.p["lockstep_min_subscribers"]
+                or self.pub_ee.get_subscription_count() < 1):
             self._wall_progress = self._wall_resend = time.monotonic()
             return False
         self._started = True
