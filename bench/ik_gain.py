@@ -49,12 +49,21 @@ def main(argv=None) -> int:
         print(f"ik_gain: need --duration > --warmup >= 0 and --seeds >= 1, got {a.duration}, {a.warmup}, "
               f"{a.seeds}", file=sys.stderr)
         return 2
+    from usv_motion_player.bag_io import BagError
     from usv_motion_player.base_motion import load_base_motion
 
     base = sweep.controller_values("ik")
     gains = {k: float(base[k]) for k in ("ik_gain_pos", "ik_gain_rot")}
-    bags = rexp.seed_bags(a.scenario, a.seeds, a.duration, a.out)
-    tracks = {seed: (bag, load_base_motion(bag)) for seed, bag in bags}
+    try:
+        bags = rexp.seed_bags(a.scenario, a.seeds, a.duration, a.out)
+        tracks = {seed: (bag, load_base_motion(bag)) for seed, bag in bags}
+    except OSError as e:
+        print(f"ik_gain: cannot write the seed bags under --out {a.out} ({e.strerror}); give a writable "
+              "directory", file=sys.stderr)
+        return 2
+    except BagError as e:
+        print(f"ik_gain: {e}", file=sys.stderr)
+        return 2
     out = {"scenario": a.scenario, "gains_at_scale_1": gains, "duration_s": a.duration, "warmup_s": a.warmup,
            "scales": {}}
     for scale in a.scales:

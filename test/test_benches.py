@@ -60,6 +60,14 @@ def test_ik_gain_bench_scores_each_scale_and_seed(tmp_path):
         assert row["worst"] == "seed1" and row["seed1"]["pos_cm"] > 0
 
 
+def test_ik_gain_bench_refuses_an_unwritable_out_in_one_line():
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "ik_gain.py"), "--seeds", "2", "--duration", "2",
+                        "--warmup", "1", "--out", "/proc/no_such_dir"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=120)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and "--out /proc/no_such_dir" in lines[0], p.stderr[-1500:]
+
+
 def test_sweep_quick_writes_its_table_and_names_the_best_point(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "bench" / "sweep.py"), "--quick", "--duration", "1.5",
                         "--warmup", "0.5", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
