@@ -27,14 +27,16 @@ ROOT = Path(__file__).resolve().parent
 INSTALL = ROOT / "install"
 CONFIG = ROOT / "config"
 SCENARIOS = {"inner_bay": ROOT / "bags" / "inner_bay_ss1", "open_sea": ROOT / "bags" / "open_sea_ss3"}
-CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "oracle"]
-# `--controller all`: the paper's pair, the strong baseline, the observer's value (mpc_fixed_tm) and the bound that
-# perfect preview gives (oracle, not realisable)
-ALL_CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "oracle"]
+CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle"]
+# `--controller all`: the paper's pair, the strong baseline, the observer's value (mpc_fixed_tm without it,
+# mpc_true_tm with a perfect one: not realisable) and the bound that perfect preview gives (oracle, not realisable)
+ALL_CONTROLLERS = ["ik", "dls", "mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle"]
 # Bundled bag directory name -> make_bags scenario (its seed is make_bags' --seed 1 plus the scenario's offset)
 BAG_SCENARIO = {"inner_bay": "inner_bay_ss1", "open_sea": "open_sea_ss3"}
-# controller kind -> (package executable, node name). mpc_fixed_tm and oracle are the MPC node with another law.
-CONTROLLER_EXE = {"ik": "ik_node", "dls": "dls_node", "mpc": "mpc_node", "mpc_fixed_tm": "mpc_node", "oracle": "mpc_node"}
+# controller kind -> package executable. mpc_fixed_tm, mpc_true_tm and oracle are the MPC node with another law.
+MPC_CONTROLLERS = ("mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
+CONTROLLER_EXE = {"ik": "ik_node", "dls": "dls_node", "mpc": "mpc_node", "mpc_fixed_tm": "mpc_node",
+                  "mpc_true_tm": "mpc_node", "oracle": "mpc_node"}
 NODES = {  # role -> (package, executable, node name, config file)
     "player": ("usv_motion_player", "player_node", "player_node", "usv_motion_player.yaml"),
     "estimator": ("usv_motion_player", "usv_state_estimator", "usv_state_estimator", "usv_motion_player.yaml"),
@@ -208,6 +210,8 @@ def run_overrides(run: Run) -> dict:
     control_rate_topic = sim_control_joint_states_topic()
     if control_rate_topic:
         controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
+    if run.controller == "mpc_true_tm":  # the simulator's true T_m, as the observer's would come (not realisable)
+        controller["time_constants_topic"] = sim_config(w.get("sim_node", {}))["true_time_constants_topic"]
     if run.controller == "oracle":
         controller["oracle_bag_path"] = str(run.bag)
         if run.base_topic:
@@ -584,7 +588,7 @@ def parse_args(argv=None):
     src.add_argument("--bag", type=Path, help="a rosbag2 directory or .mcap file of your own")
     ap.add_argument("--base-topic", default="", help="the base-motion topic, when its type alone does not decide")
     ap.add_argument("--controller", choices=[*CONTROLLERS, "all"], default="all",
-                    help="control law (all = ik, dls, mpc, mpc_fixed_tm, oracle)")
+                    help="control law (all = ik, dls, mpc, mpc_fixed_tm, mpc_true_tm, oracle)")
     ap.add_argument("--seeds", type=int, default=1,
                     help="realisations per bundled scenario: the bundled bag plus N-1 bags generated with make_bags "
                          "seeds 2..N (same sea state) into <out>/bags/ (default 1)")
@@ -682,8 +686,8 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "duration_s": run.duration_s,
         **{k: m[k] for k in ("mean_position_error_cm", "rms_position_error_cm", "max_position_error_cm",
                              "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg")},
-        "mpc_solve_ms_p50": solve[0] if run.controller in ("mpc", "mpc_fixed_tm", "oracle") else None,
-        "mpc_solve_ms_p99": solve[1] if run.controller in ("mpc", "mpc_fixed_tm", "oracle") else None,
+        "mpc_solve_ms_p50": solve[0] if run.controller in MPC_CONTROLLERS else None,
+        "mpc_solve_ms_p99": solve[1] if run.controller in MPC_CONTROLLERS else None,
         "deadline_misses": int(last_diag(rec, "sim_node", "deadline_misses") or 0),
         "time_constant_error_pct": m["time_constant_error_pct"],
         # what the controllers saw of the vessel against the truth, and the joint-velocity noise the world applied

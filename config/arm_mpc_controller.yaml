@@ -47,6 +47,7 @@ mpc_node:
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
@@ -174,6 +175,7 @@ ik_node:
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
@@ -301,6 +303,7 @@ dls_node:
     # Observer T_m above this is clipped [s]
     T_m_max: 1.0
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
+    T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"

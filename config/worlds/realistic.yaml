@@ -60,6 +60,10 @@ nodes:
     friction_coulomb: [0.08, 0.08, 0.08, 0.08, 0.02, 0.02, 0.02]
     friction_static: [0.104, 0.104, 0.104, 0.104, 0.026, 0.026, 0.026]
     friction_viscous: [0.05, 0.05, 0.05, 0.05, 0.01, 0.01, 0.01]
+  observer_node:
+    # The command latency a user measures on the arm (a step test) or takes from the path's description: the
+    # observer places each command switch there and refines it online within +-4 ms (jitter, the 1 ms cycle).
+    command_delay_s: 0.002
   usv_state_estimator:
     imu_rate_hz: 100.0
     imu_lever_arm: *imu_lever

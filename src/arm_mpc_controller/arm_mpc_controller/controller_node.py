@@ -62,7 +62,8 @@ def _vec3(v):
 PARAMS: dict[str, Param] = {
     "controller": Param("mpc", "Control law: ik (Jacobian transpose, the paper's), dls (damped least squares + "
                         "velocity feed-forward), mpc (AR prediction + observer T_m), mpc_fixed_tm (nominal T_m), "
-                        "oracle (MPC with the TRUE future base motion from oracle_bag_path: not realisable)",
+                        "mpc_true_tm (T_m from time_constants_topic taken as exact: with the simulator's true T_m "
+                        "not realisable), oracle (MPC with the TRUE future base motion from oracle_bag_path: not realisable)",
                         one_of(*KINDS)),
     "mode": Param("lockstep", "lockstep: wait for each tick's inputs (deterministic); realtime: answer each "
                   "control-tick joint state at once with the latest inputs", one_of("lockstep", "realtime")),
@@ -92,6 +93,9 @@ PARAMS: dict[str, Param] = {
                          "observer is absent)", _list_pos(7)),
     "T_m_min": Param(0.005, "Observer T_m below this is clipped [s]", positive),
     "T_m_max": Param(1.0, "Observer T_m above this is clipped [s]", positive),
+    "T_m_prior_std": Param(0.025, "Confidence gate: how far a joint's T_m may be from the nominal [s]; the "
+                           "observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest",
+                           positive),
     "T_m_previous_tick": Param(True, "Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the "
                                "controller never waits for the observer (T_m drifts over seconds); false: waits "
                                "for tick k's own T_m"),
@@ -203,7 +207,7 @@ def config_from_params(v: dict) -> ControllerConfig:
         kind=v["controller"], mpc=mpc, predictor=pred, reference=ref,
         base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
         T_m_nominal=tuple(v["T_m_nominal"]), T_m_min=v["T_m_min"], T_m_max=v["T_m_max"],
-        T_m_previous_tick=bool(v["T_m_previous_tick"]),
+        T_m_previous_tick=bool(v["T_m_previous_tick"]), T_m_prior_std=v["T_m_prior_std"],
         posture_q=tuple(v["posture_q"]), posture_gain=v["posture_gain"],
         ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
 
@@ -459,6 +463,14 @@ class ControllerNode(Node):
         try:
             tm = np.array([msg.position[idx[n]] for n in self.joint_names], dtype=float)
             good = bool(np.all(np.isfinite(tm)) and np.all(tm > 0))
+            # velocity: the observer's standard deviation of each T_m (for the confidence gate); absent in the
+            # simulator's true T_m (exact)
+            if len(msg.velocity) == len(msg.name):
+                sd = np.array([msg.velocity[idx[n]] for n in self.joint_names], dtype=float)
+                good = good and bool(np.all(np.isfinite(sd)) and np.all(sd >= 0))
+                tm = (tm, sd)
+            else:
+                tm = (tm, None)
         except (KeyError, IndexError):
             good = False
         if not good:
@@ -629,7 +641,7 @@ class ControllerNode(Node):
         try:
             if prepared is None or prepared[0] != k:
                 prepared = (k, self.controller.prepare(k * 1e-9, q, qd, base_view=self._base_view(k)))
-            out = self.controller.finish(prepared[1], tm)
+            out = self.controller.finish(prepared[1], *(tm if tm is not None else (None, None)))
         except Exception as e:  # a bug in a law must stop the arm, not the node
             self.get_logger().error(f"control law failed at t={k * 1e-9:.3f} s: {e!r}; commanding zero")
             self._halt_publish(k, HALT_BAD_JOINT_STATE)
@@ -726,6 +738,7 @@ class ControllerNode(Node):
             "mpc_failures": info.get("mpc_failures", 0),
             "T_m_source": info.get("T_m_source", "n/a"),
             "T_m_fallbacks": ctl.T_m_fallbacks,
+            "T_m_gated_steps": ctl.T_m_gated,
             "command_clamps": ctl.clamps,
             "observer_absent": self._observer_absent,
             "base_age_s": (self._last_tick_ns - self._base_fed_ns) * 1e-9 if self._base_fed_ns >= 0 else -1.0,

@@ -5,6 +5,8 @@ Kinds:
 * ``dls``          damped least squares with the reference velocity fed forward (a MoveIt-Servo-like baseline).
 * ``mpc``          the paper's MPC: AR base-motion prediction over the horizon, T_m from the uncertainty observer.
 * ``mpc_fixed_tm`` the same MPC with the nominal T_m (the observer's contribution is what it loses).
+* ``mpc_true_tm``  the same MPC fed the simulator's TRUE T_m (/gen3_sim/true_time_constants): not realisable,
+                   it shows what a perfect T_m is worth and so how much of it the observer delivers.
 * ``oracle``       the MPC fed the TRUE future base motion from the bag (OraclePredictor): not realisable, an
                    upper bound on what prediction can give.
 
@@ -26,8 +28,9 @@ from .predictor import OraclePredictor, PredictorParams, make_predictor
 from .reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
                         reference_in_base, so3_log)
 
-KINDS = ("ik", "dls", "mpc", "mpc_fixed_tm", "oracle")
-MPC_KINDS = ("mpc", "mpc_fixed_tm", "oracle")
+KINDS = ("ik", "dls", "mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
+MPC_KINDS = ("mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
+OBSERVER_KINDS = ("mpc", "oracle")  # the laws that take the observer's T_m (through the confidence gate)
 NOMINAL_T_M = 0.05
 
 
@@ -44,6 +47,10 @@ class ControllerConfig:
     # True: the command of tick k uses the observer's T_m of tick k-1 (the node then never waits for the observer
     # to finish tick k); False: the T_m of tick k itself. Tick 0 uses tick 0's either way.
     T_m_previous_tick: bool = True
+    # Confidence gate: the observer's T_m (std σ) is blended with the nominal one as two measurements, the nominal
+    # with std T_m_prior_std (how far a joint's T_m may be from the nominal one): weight on the estimate
+    # w = p²/(p² + σ²). A poor estimate (σ large) leaves the nominal T_m, so it cannot make the MPC much worse.
+    T_m_prior_std: float = 0.025
     # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
     # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
     # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.
@@ -63,6 +70,8 @@ class ControllerConfig:
             raise ValueError("posture_q must be 7 joint angles (rad)")
         if not (math.isfinite(self.posture_gain) and self.posture_gain >= 0):
             raise ValueError(f"posture_gain must be >= 0 (1/s), got {self.posture_gain}")
+        if not (math.isfinite(self.T_m_prior_std) and self.T_m_prior_std > 0):
+            raise ValueError(f"T_m_prior_std must be > 0 (s), got {self.T_m_prior_std}")
         if not 0 < self.T_m_min < self.T_m_max:
             raise ValueError(f"need 0 < T_m_min < T_m_max, got {self.T_m_min}, {self.T_m_max}")
 
@@ -149,12 +158,14 @@ class Controller:
         self.steps = 0
         self.rejected_inputs = 0      # steps refused for non-finite q / qd
         self.T_m_fallbacks = 0        # steps that used nominal T_m although the law wants the observer's
+        self.T_m_gated = 0            # steps where the gate kept a joint closer to the nominal T_m than to the estimate
+        self.T_m_gate_weight = None   # the gate's weights on the estimate, last step
         self.clamps = 0               # steps where the facade's final bound clamp changed the law's command
 
     @property
     def uses_T_m(self) -> bool:
         """True if this law consumes the observer's T_m (the node then waits for it in lockstep)."""
-        return self.kind in ("mpc", "oracle")
+        return self.kind in ("mpc", "oracle", "mpc_true_tm")
 
     @property
     def needs_base(self) -> bool:
@@ -188,9 +199,10 @@ class Controller:
         info.setdefault("solve_time_ms", 0.0)
         return ControlOutput(u, status, p_ref, R_ref, info)
 
-    def step(self, t: float, q, qd, T_m=None) -> ControlOutput:
-        """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m."""
-        return self.finish(self.prepare(t, q, qd), T_m)
+    def step(self, t: float, q, qd, T_m=None, T_m_std=None) -> ControlOutput:
+        """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m (and
+        its standard deviation, for the confidence gate; None: taken as exact)."""
+        return self.finish(self.prepare(t, q, qd), T_m, T_m_std)
 
     def prepare_base(self, t: float) -> "BaseView":
         """The part of tick t's step that needs neither the arm's state nor T_m: the base now and over the
@@ -229,7 +241,7 @@ class Controller:
             prep.X_d = build_X_d(*view.horizon_ref, R0)
         return prep
 
-    def finish(self, prep: "PreparedStep", T_m=None) -> ControlOutput:
+    def finish(self, prep: "PreparedStep", T_m=None, T_m_std=None) -> ControlOutput:
         """The rest of the step: the law (the MPC with this T_m) and the final bound clamp."""
         info = prep.info
         if prep.rejected:
@@ -237,8 +249,10 @@ class Controller:
         J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd
         p_ref_w, R_ref_w = prep.view.p_ref_w, prep.view.R_ref_w
         if self.mpc is not None:
-            tm, src = self._choose_T_m(T_m)
+            tm, src = self._choose_T_m(T_m, T_m_std)
             info["T_m_source"] = src
+            w = self.T_m_gate_weight
+            info["T_m_gate_weight_min"] = None if w is None else float(np.min(w))
             x0 = np.concatenate([p0, np.zeros(3)])
             res = self.mpc.solve(J, x0, qd, tm, prep.X_d, self.u_prev, prep.u_posture)
             u, status = res.u, res.status
@@ -277,11 +291,25 @@ class Controller:
             qd_p[0] = self._j1_sign * omega
         return qd_p + gain * (q_p - q)
 
-    def _choose_T_m(self, T_m):
+    def _choose_T_m(self, T_m, T_m_std=None):
+        self.T_m_gate_weight = None
         if self.uses_T_m and T_m is not None:
             tm = np.asarray(T_m, dtype=float).reshape(-1)
             if tm.shape == (self.n,) and np.all(np.isfinite(tm)):
-                return np.clip(tm, self.config.T_m_min, self.config.T_m_max), "observer"
+                tm = np.clip(tm, self.config.T_m_min, self.config.T_m_max)
+                if self.kind == "mpc_true_tm":
+                    return tm, "true"
+                if T_m_std is not None:
+                    sd = np.asarray(T_m_std, dtype=float).reshape(-1)
+                    if sd.shape == (self.n,):
+                        sd = np.where(np.isfinite(sd) & (sd >= 0), sd, np.inf)
+                        p2 = self.config.T_m_prior_std ** 2
+                        w = p2 / (p2 + sd * sd)
+                        self.T_m_gate_weight = w
+                        if np.any(w < 0.5):
+                            self.T_m_gated += 1
+                        return w * tm + (1.0 - w) * self.T_m_nominal, "observer"
+                return tm, "observer"
         if self.uses_T_m:
             self.T_m_fallbacks += 1
             return self.T_m_nominal, "nominal_fallback"
@@ -299,6 +327,7 @@ class Controller:
             "predictor_fallbacks": getattr(self.predictor, "fallbacks", 0),
             "rejected_inputs": self.rejected_inputs,
             "T_m_fallbacks": self.T_m_fallbacks,
+            "T_m_gated_steps": self.T_m_gated,
         }
 
 

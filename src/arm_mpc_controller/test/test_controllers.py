@@ -122,6 +122,24 @@ def test_T_m_use_per_kind():
     assert fixed.step(0.0, Q_HOME, np.zeros(7), np.full(7, 0.08)).info["T_m_source"] == "nominal"
 
 
+def test_confidence_gate_falls_back_on_a_poor_estimate():
+    """The observer's T_m with its std: a sure estimate is used, a poor one leaves the nominal T_m."""
+    mpc, true = make("mpc"), make("mpc_true_tm")
+    nominal, estimate = 0.05, np.full(7, 0.10)
+    sure, _ = mpc._choose_T_m(estimate, np.full(7, 0.002))
+    poor, src = mpc._choose_T_m(estimate, np.full(7, 0.5))
+    assert src == "observer" and np.allclose(sure, 0.10, rtol=0.01)
+    assert np.allclose(poor, nominal, rtol=0.01) and mpc.T_m_gated == 1
+    mixed, _ = mpc._choose_T_m(estimate, np.array([0.002, 0.5, 0.025, 0.002, 0.002, 0.002, np.nan]))
+    assert mixed[0] == pytest.approx(0.10, rel=0.01) and mixed[1] == pytest.approx(nominal, rel=0.01)
+    assert mixed[2] == pytest.approx(0.075)  # σ equal to the prior's: halfway
+    assert mixed[6] == pytest.approx(nominal)  # a NaN std is no information
+    # the true T_m is taken as exact, and without a std the estimate is taken as is (the paper's use)
+    assert true.uses_T_m and np.allclose(true._choose_T_m(estimate)[0], 0.10)
+    assert true._choose_T_m(estimate, np.full(7, 0.5))[1] == "true"
+    assert np.allclose(mpc._choose_T_m(estimate, None)[0], 0.10)
+
+
 def test_non_finite_joint_state_decelerates_within_bounds():
     ctl = make("dls")
     ctl.add_base_sample(0.0, [0, 0, -0.2], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])

@@ -2,14 +2,14 @@
 
 Only ROS here (parameters, topics, buffering for the lockstep rule); the estimation is observer.py.
 Lockstep rule (docs/interfaces.md §Lockstep 3): joint states are processed in stamp order, a joint state
-stamped in (t_k, t_{k+1}] with the command stamped t_k, so joint states wait in a bounded buffer until that
-command arrives. If it does not come within ``command_timeout_s`` of *sim time* (measured by newer joint
-states) or a newer command shows it never will, the last command is held and the period is flagged stale
-(it does not update T_m). On every joint state stamped on a control tick the estimate is published stamped
-with it (t = 0 included: nominal T_m).
-Decoupling (``decouple_with_model``, default true): the joint positions of /joint_states feed M(q) of the shared
-Gen3 model (gen3_sim.model.load_gen3_model, armature included) into the estimator, evaluated once per control
-tick (observer.py, *Coupling*); a joint state without finite positions is fitted without it (counted).
+stamped in (t_k, t_{k+1}] after the command stamped t_k has been handed to the estimator, so joint states wait
+in a bounded buffer until that command arrives. If it does not come within ``command_timeout_s`` of *sim time*
+(measured by newer joint states) or a newer command shows it never will, the estimator goes on without it (the
+drive holds the last command; no switch, so nothing is fitted there; counted as stale). On every joint state
+stamped on a control tick the estimate is published stamped with it (t = 0 included: nominal T_m):
+position = T_m [s], velocity = its standard deviation [s] (T_max while nothing is known), effort = κ1 of eq. (4).
+Pose (``decouple_with_model``, default true): the joint positions of /joint_states feed M(q) of the shared
+Gen3 model (the nominal one the controllers use, armature included) into the tick fit (observer.py).
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
                                  positive, reliable_qos, run_node, stamp_to_ns)
-from uncertainty_observer.observer import ObserverParams, TimeConstantObserver, default_L
+from uncertainty_observer.observer import ESTIMATORS, ObserverParams, TimeConstantObserver, default_L
 
 
 
@@ -59,16 +59,34 @@ def _int_gt0(v):
     return None if isinstance(v, int) and v > 0 else "an integer > 0"
 
 
+def _one_of(options):
+    def check(v):
+        return None if v in options else "one of " + ", ".join(options)
+    return check
+
+
+OBSERVER_KEYS = ("estimator", "lambda0", "lambda1", "lambda2", "t_c", "T_min", "T_max", "T_m_nominal",
+                 "command_delay_s", "estimate_delay", "delay_search_s", "window_s", "fit_window_s",
+                 "excitation_threshold", "prior_ticks", "stick_velocity", "feedback_exclusion_s", "outlier_ratio",
+                 "solve_every", "T_m_filter_s", "gap_reset_s")
+
+
+def observer_params(values: dict) -> ObserverParams:
+    """ObserverParams from the node's parameter values (also for the benches, which read config/*.yaml)."""
+    return ObserverParams(**{k: values[k] for k in OBSERVER_KEYS}, L=tuple(values["L"]))
+
+
 PARAMS = {
     "joint_names": Param(JOINTS, "joints to observe, matched by name in every message"),
     "joint_states_topic": Param("/joint_states", "measured joint states (sensor_msgs/JointState)"),
     "command_topic": Param("/arm/joint_velocity_command", "velocity commands q̇_d (JointState name + velocity)"),
     "output_topic": Param("/uncertainty_observer/time_constants",
-                          "estimate: JointState, frame_id T_m, position = T_m, velocity = κ1, effort = κ2"),
+                          "estimate: JointState, frame_id T_m, position = T_m, velocity = its std, effort = κ1"),
     "diagnostics_topic": Param("/diagnostics", "diagnostic_msgs/DiagnosticArray"),
-    "t_c": Param(_D.t_c, "control period [s]: commands change and estimates are published on multiples of it",
-                 positive),
-    "joint_state_rate": Param(_D.joint_state_rate, "nominal joint-state rate [Hz]", positive),
+    "t_c": Param(_D.t_c, "control period [s]: estimates are published on multiples of it", positive),
+    "estimator": Param(_D.estimator, "T_m estimator: tick_fit (the project's: the kinks at the command switches, "
+                       "joints coupled) or paper (eq. 4 and T_m from kappa1 per period, as the paper derives it)",
+                       _one_of(ESTIMATORS)),
     "lambda0": Param(_D.lambda0, "eq. (4) gain on L^(1/3) (standard 2 or 3)", positive),
     "lambda1": Param(_D.lambda1, "eq. (4) gain on L^(1/2) (standard 1.5)", positive),
     "lambda2": Param(_D.lambda2, "eq. (4) gain on L (standard 1.1)", positive),
@@ -76,24 +94,29 @@ PARAMS = {
                each(positive, 7)),
     "T_min": Param(_D.T_min, "lower bound of T_m [s]", positive),
     "T_max": Param(_D.T_max, "upper bound of T_m [s]", positive),
-    "T_m_nominal": Param(_D.T_m_nominal, "start value of T_m [s]", positive),
+    "T_m_nominal": Param(_D.T_m_nominal, "start value of T_m and the tick fit's prior [s]", positive),
+    "command_delay_s": Param(_D.command_delay_s, "time from a command's stamp to its effect at the drive [s] (the "
+                             "robot's command latency, measured or documented)", non_negative),
+    "estimate_delay": Param(_D.estimate_delay, "refine the command delay online within +-delay_search_s", _bool),
+    "delay_search_s": Param(_D.delay_search_s, "half-width of the online delay search [s] (< window_s)",
+                            non_negative),
+    "window_s": Param(_D.window_s, "half-width of a command switch's window in the tick fit [s] (< t_c)", positive),
+    "fit_window_s": Param(_D.fit_window_s, "forgetting time constant of the pooled fits [s]", positive),
     "excitation_threshold": Param(_D.excitation_threshold,
-                                  "min |q̇_0 - q̇_d| [rad/s] of a period (within-period fit) and min sqrt of the "
-                                  "forgotten sum of command steps squared (tick fit) for T_m to update (else held)",
+                                  "min RMS command step (tick fit) or |q̇_0 - q̇_d| (paper) [rad/s] for T_m to "
+                                  "update (else held)", non_negative),
+    "prior_ticks": Param(_D.prior_ticks, "weight of the prior (nominal lag per joint) in switches of 5 mrad/s",
+                         positive),
+    "stick_velocity": Param(_D.stick_velocity, "a joint whose |velocity| in a window falls below this [rad/s] "
+                            "(or changes sign) is left out of that window: friction", non_negative),
+    "feedback_exclusion_s": Param(_D.feedback_exclusion_s, "joint states this close before a command's stamp are "
+                                  "left out of its window (the controller reacted to their noise) [s]",
                                   non_negative),
-    "settle_samples": Param(_D.settle_samples, "samples after a tick left out of the T_m fit", _int_ge0),
-    "theta_rate": Param(_D.theta_rate, "random-walk intensity of 1/T_m [1/s per sqrt(s)]: tracking speed",
-                        positive),
-    "c_rate": Param(_D.c_rate, "random-walk intensity of the non-decaying acceleration c [rad/s^2 per sqrt(s)]",
-                    positive),
-    "kappa2_noise": Param(_D.kappa2_noise, "effective std of κ2 about the model [rad/s^2]", positive),
-    "jump_fit_samples": Param(_D.jump_fit_samples, "samples each side of a control tick in the tick-jump fit of "
-                              "T_m (2 .. samples per period - 1)", _int_gt0),
-    "fit_window_s": Param(_D.fit_window_s, "forgetting time constant of the tick-jump fit and of the "
-                          "within-period fit's residual level [s]", positive),
-    "decouple_with_model": Param(True, "decouple the joints in both T_m fits with M(q) of the shared Gen3 "
-                                 "model (q from /joint_states); false = the paper's independent per-joint estimate",
-                                 _bool),
+    "outlier_ratio": Param(_D.outlier_ratio, "a window whose residual exceeds this many times the recent median "
+                           "is down-weighted", positive),
+    "solve_every": Param(_D.solve_every, "switch windows between two solutions of the pooled tick fit", _int_gt0),
+    "decouple_with_model": Param(True, "fit on M(q) q̇ with the shared Gen3 model's nominal M(q) (q from "
+                                 "/joint_states), so T_m follows the pose; false = a pose-independent fit", _bool),
     "T_m_filter_s": Param(_D.T_m_filter_s, "low-pass time constant of the published T_m [s] (0 = none)",
                           non_negative),
     "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
@@ -121,13 +144,9 @@ def _make_class():
             if len(self.joints) != 7 or len(set(self.joints)) != 7:
                 from gen3_sim.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': parameter 'joint_names' must name 7 distinct joints")
-            op = ObserverParams(**{k: c[k] for k in ("lambda0", "lambda1", "lambda2", "joint_state_rate", "t_c",
-                                                      "T_min", "T_max", "T_m_nominal", "excitation_threshold",
-                                                      "settle_samples", "theta_rate", "c_rate", "kappa2_noise",
-                                                      "jump_fit_samples", "fit_window_s", "T_m_filter_s",
-                                                      "gap_reset_s")}, L=tuple(c["L"]))
             try:
-                self.obs = TimeConstantObserver(op, inertia=model_inertia() if c["decouple_with_model"] else None)
+                self.obs = TimeConstantObserver(observer_params(c),
+                                                inertia=model_inertia() if c["decouple_with_model"] else None)
             except ValueError as e:
                 from gen3_sim.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': {e}") from None
@@ -154,7 +173,7 @@ def _make_class():
             self.buffer = deque()  # (stamp_ns, (qdot, q)) in stamp order, waiting for commands
             self.commands = {}  # stamp_ns -> qdot_d
             self.newest_cmd_ns = None
-            self.last_cmd = np.zeros(7)
+            self.fed_cmd_ns = None  # newest command stamp handed to the estimator
             self.last_js_ns = None  # newest accepted joint-state stamp
             self.stale_now = False
             self.stale_k_ns = None
@@ -254,33 +273,36 @@ def _make_class():
         def _drain(self):
             while self.buffer:
                 ns, (v, q) = self.buffer[0]
-                first = self.obs.last_time is None
-                fresh = True
-                if first:
-                    u = self.last_cmd
-                else:
+                if self.obs.last_time is not None:
                     k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
-                    if k_ns in self.commands:
-                        u = self.commands[k_ns]
-                        self.last_cmd = u
-                    elif (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
-                            or self.last_js_ns - ns >= self.timeout_ns \
-                            or len(self.buffer) > self.cfg["max_buffer"]:
-                        u, fresh = self.last_cmd, False  # it will not come: hold, period flagged stale
-                        if k_ns != self.stale_k_ns:  # counted once per period
-                            self.stale_k_ns = k_ns
-                            self.count["stale_commands"] += 1
-                            self._warn("stale", f"no command stamped {k_ns / 1e9:.3f} s: last one held, "
-                                       "T_m not updated from that period")
-                        self.stale_now = True
-                    else:
-                        return  # wait for the command
-                if fresh:
-                    self.stale_now = False
+                    if self.fed_cmd_ns is None or self.fed_cmd_ns < k_ns:
+                        if not self._feed_commands(k_ns, ns):
+                            return  # wait for the command
                 self.buffer.popleft()
-                self.obs.update(ns * 1e-9, v, u, command_fresh=fresh, q=q)
+                self.obs.update(ns * 1e-9, v, q)
                 if ns % self.tc_ns == 0:
                     self._publish(ns)
+
+        def _feed_commands(self, k_ns, ns) -> bool:
+            """Hand the estimator every command stamped up to t_k, in order; False: wait for the one of t_k."""
+            for c_ns in sorted(c for c in self.commands if c <= k_ns and (self.fed_cmd_ns is None
+                                                                           or c > self.fed_cmd_ns)):
+                self.obs.command(c_ns * 1e-9, self.commands[c_ns])
+                self.fed_cmd_ns = c_ns
+            if self.fed_cmd_ns == k_ns:
+                self.stale_now = False
+                return True
+            if (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
+                    or self.last_js_ns - ns >= self.timeout_ns or len(self.buffer) > self.cfg["max_buffer"]:
+                # It will not come: the drive holds the last command (no switch to fit there).
+                if k_ns != self.stale_k_ns:  # counted once per period
+                    self.stale_k_ns = k_ns
+                    self.count["stale_commands"] += 1
+                    self._warn("stale", f"no command stamped {k_ns / 1e9:.3f} s: the last one is held there")
+                self.stale_now = True
+                self.fed_cmd_ns = k_ns
+                return True
+            return False
 
         def _publish(self, ns):
             m = self._JointState()
@@ -288,8 +310,8 @@ def _make_class():
             m.header.frame_id = "T_m"
             m.name = list(self.joints)
             m.position = [float(x) for x in self.obs.T_m]
-            m.velocity = [float(x) for x in self.obs.kappa1]
-            m.effort = [float(x) for x in self.obs.kappa2]
+            m.velocity = [float(x) for x in self.obs.T_m_std]
+            m.effort = [float(x) for x in self.obs.kappa1]
             self.pub.publish(m)
             self.last_msg = m
             self.count["published"] += 1
@@ -308,9 +330,9 @@ def _make_class():
             vals.update(commands_stale=stale, buffered=len(self.buffer),
                         excitation=[float(x) for x in self.obs.excitation],
                         T_m=[float(x) for x in T], T_m_spread=float(T.max() - T.min()),
-                        theta_std=[float(x) for x in self.obs.theta_std],
-                        tick_fit_weight=[float(x) for x in self.obs.fit_weight],
-                        decoupled=self.obs.inertia is not None)
+                        T_m_std=[float(x) for x in self.obs.T_m_std],
+                        command_delay_estimate_s=float(self.obs.command_delay),
+                        estimator=self.obs.p.estimator, decoupled=self.obs.inertia is not None)
             self.diag_pub.publish(diagnostic_array(ns, NODE_NAME, "uncertainty_observer", level, msg, vals))
 
     return _ObserverNode

@@ -41,17 +41,26 @@ class ClosedLoopResult:
 
 def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
                     sim_kwargs: dict | None = None, observer_params=None, model=None,
-                    trace: list | None = None) -> ClosedLoopResult:
+                    trace: list | None = None, command_path=None, encoders=None,
+                    samples: list | None = None, true_tm_period_s: float = 0.05) -> ClosedLoopResult:
     """Run ``config`` (a ControllerConfig) on ``track`` (a BaseMotionTrack) for ``duration_s`` sim seconds.
 
     sim_kwargs: keyword arguments of ArmOnMovingBase (q0, dt, T_m, T_i, armature, ...; base offset defaults to
     the controller's). observer_params: ObserverParams for the laws that use T_m (default: its defaults).
     trace: a list that gets one (t_k, q, u, position error [m], attitude error [rad]) per tick, warm-up included
     (for investigations: where a law loses the reference, and in which posture).
+    command_path: a gen3_sim.command_path.CommandPath between the controller and the drive (delay, jitter, hold);
+    None: the command acts at its tick. encoders: a gen3_sim.sensors.JointEncoders that makes the measured joint
+    states (quantisation, differenced velocity, noise); None: the arm's own measure().
+    true_tm_period_s: how often mpc_true_tm's true T_m is refreshed (the sim node's true_time_constants_period_s).
+    samples: a list that gets every joint state as (t, measured q, measured q̇, command stamped t_k) and, at each
+    tick, ("T", t_k, true T_m): what an observer sees and what it is scored against (bench/observer_tm.py).
     """
     from gen3_sim.dynamics import ArmOnMovingBase, BaseState
     from gen3_sim.model import load_gen3_model
     from uncertainty_observer.observer import ObserverParams, TimeConstantObserver
+
+    t_true_next, T_true_held = 0.0, None
 
     from ..controllers import Controller
     from ..reference import pose_errors, quat_to_matrix
@@ -68,10 +77,9 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     ctl = Controller(config, model=model, oracle_track=track if config.kind == "oracle" else None,
                      oracle_time_offset=start_offset_s)
     obs = None
-    if ctl.uses_T_m:
+    if ctl.uses_T_m and config.kind != "mpc_true_tm":
         from uncertainty_observer.observer_node import model_inertia  # as the node: M(q) of the shared model
-        obs = TimeConstantObserver(observer_params or ObserverParams(t_c=ctl.t_c, joint_state_rate=1.0 / arm.dt),
-                                   inertia=model_inertia(model))
+        obs = TimeConstantObserver(observer_params or ObserverParams(t_c=ctl.t_c), inertia=model_inertia(model))
     t_c, dt = ctl.t_c, arm.dt
     n_sub = int(round(t_c / dt))
     if abs(n_sub * dt - t_c) > 1e-9:
@@ -85,10 +93,18 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
                          a_body=s["a_body"], dw_body=s["dw_body"])
 
+    def measure():
+        if encoders is None:
+            return arm.measure()[:2]
+        return encoders.measure(arm.q, arm.v)
+
     u = np.zeros(arm.n)
+    drive_u = np.zeros(arm.n)  # what the drive acts on (the command path's output)
+    q0, v0 = measure()
     if obs is not None:
-        q0, v0 = arm.measure()[:2]
-        obs.update(0.0, v0, u, q=q0)   # the joint state stamped 0 (no command yet: zero held)
+        obs.update(0.0, v0, q0)   # the joint state stamped 0 (no command yet: the drive rests)
+    if samples is not None:
+        samples.append((0.0, q0, v0, u.copy()))
     pos_err, att_err, cpu, tm_err = [], [], [], []
     statuses: dict[str, int] = {}
     for k in range(n_ticks):
@@ -98,13 +114,21 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
             ctl.add_base_sample(stamps[j], track.p[j], track.quat[j], track.v_body[j], track.w_body[j],
                                 track.a_body[j])
             i_next += 1
-        q, qd = arm.measure()
-        T_m_now = obs.T_m.copy() if obs is not None else None
+        q, qd = (q0, v0) if k == 0 else (q_s, v_s)
+        if obs is not None:
+            T_m_now = (obs.T_m.copy(), obs.T_m_std.copy())
+        elif config.kind == "mpc_true_tm":  # as the sim publishes it: refreshed every true_tm_period_s
+            if k == 0 or t_k + 1e-9 >= t_true_next:
+                T_true_held = arm.true_time_constants()
+                t_true_next = t_k + true_tm_period_s
+            T_m_now = (T_true_held.copy(), None)
+        else:
+            T_m_now = (None, None)
         # as the node: tick k uses the T_m stamped t_{k-1} (config.T_m_previous_tick), tick 0 its own
         T_m = T_m_prev if (config.T_m_previous_tick and k > 0) else T_m_now
         T_m_prev = T_m_now
         c0 = time.process_time()
-        out = ctl.step(t_k, q, qd, T_m)
+        out = ctl.step(t_k, q, qd, *T_m)
         cpu.append(time.process_time() - c0)
         statuses[out.status] = statuses.get(out.status, 0) + 1
         if t_k >= warmup_s - 1e-9 or trace is not None:
@@ -115,15 +139,32 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         if t_k >= warmup_s - 1e-9:
             pos_err.append(e_p)
             att_err.append(e_r)
-            if obs is not None:
+            if obs is not None or samples is not None:
                 T_true = arm.true_time_constants()
-                tm_err.append(np.abs(obs.T_m - T_true) / T_true)
+                if obs is not None:
+                    tm_err.append(np.abs(obs.T_m - T_true) / T_true)
+                if samples is not None:
+                    samples.append(("T", t_k, T_true))
         u = out.u
+        t_k_ns = int(round(t_k * 1e9))
+        if command_path is not None:
+            command_path.submit(t_k_ns, u)
+        if obs is not None:
+            obs.command(t_k, u)
+        dt_ns = int(round(dt * 1e9))
         for s in range(n_sub):
-            arm.step(u, base_at(t_k + s * dt))
+            if command_path is None:
+                drive_u = u
+            else:  # the command in force over this physics step (from its start)
+                v_path, _ = command_path.at(t_k_ns + s * dt_ns)
+                drive_u = drive_u if v_path is None else v_path
+            arm.step(drive_u, base_at(t_k + s * dt))
+            q_s, v_s = measure()
+            t_s = t_k + (s + 1) * dt
             if obs is not None:
-                q_s, v_s = arm.measure()[:2]
-                obs.update(t_k + (s + 1) * dt, v_s, u, q=q_s)
+                obs.update(t_s, v_s, q_s)
+            if samples is not None:
+                samples.append((t_s, q_s, v_s, u.copy()))
     pe, ae = np.array(pos_err), np.degrees(np.array(att_err))
     cpu_ms = 1e3 * np.array(cpu)
     tm = None
