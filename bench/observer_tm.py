@@ -1,15 +1,20 @@
-"""Accuracy of the online T_m observer on gen3_sim's closed loop (arm on a moving base, PI velocity servos).
+"""Accuracy of the online T_m observer in the realistic world, over joint-velocity noise and command delay.
 
-Drives ArmOnMovingBase with band-limited random joint-velocity commands at 100 Hz (within velocity and
-acceleration limits, around q_home) on a rolling/heaving base, feeds the 1 kHz joint velocities (with
-measurement noise) to TimeConstantObserver, and prints the median |T̂ − T_true|/T_true in % over joints after
-the first second, plus per joint.  Usage: .venv/bin/python bench/observer_tm.py [--duration 10] [--json]
+Each cell of the grid runs the pure closed loop (arm_mpc_controller.evaluation.closed_loop: gen3_sim's arm at
+1 kHz on a bundled bag, the controller at 100 Hz) with the realistic world's plant (config/worlds/realistic.yaml:
+payload, inertia errors drawn from plant_seed, friction), a command path with the cell's delay (jitter 0.5 ms,
+commands taken at the drive's 1 ms cycle) and the cell's joint-velocity measurement: ``encoders`` are the world's
+quantised encoders with differenced velocity (about 1.6e-3 rad/s RMS), a number is white noise of that std on
+the exact velocity. The commands come from ``mpc_fixed_tm`` (the MPC with the nominal T_m), so every estimator
+sees the same data whatever it estimates. Each estimator (observer.py: ``tick_fit``, the project's, and
+``paper``, eq. 4 with T_m from κ1) is then fed those joint states and commands as observer_node feeds them (a
+command stamped t_k before the joint states after it; the observer told the cell's delay, as the world tells
+it) and scored at every tick after the warm-up against the simulator's true T_m: the median over joints of each
+joint's median |T̂ − T| / T, the worst joint's, and the median reported std relative to T̂.
 
---recording PATH replays a recorded run (run_experiment.py's <run>/recording/, an .mcap or its directory)
-through the core exactly as observer_node does (each joint state stamped in (t_k, t_k + t_c] with the command
-stamped t_k, the last command held and the period flagged stale if it is missing; q from the joint states for
-the decoupling) and scores the T_m of every tick against /gen3_sim/true_time_constants at the same stamp, after
---warmup seconds, as summary.json's time_constant_error_pct does. --no-decouple: the independent estimate.
+Usage: .venv/bin/python bench/observer_tm.py [--quick] [--duration 40] [--warmup 10] [--jobs 2] [--json]
+       [--out out/observer_tm]   (--quick: open sea, encoders and 5e-3, delays 0 and 2 ms, 20 s)
+       .venv/bin/python bench/observer_tm.py --recording RUN/recording   (score a run's own observer input)
 """
 from __future__ import annotations
 
@@ -17,196 +22,230 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-for pkg in ("gen3_sim", "uncertainty_observer", "usv_motion_player"):
+sys.path.insert(0, str(ROOT))
+for pkg in ("gen3_sim", "uncertainty_observer", "usv_motion_player", "arm_mpc_controller"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
-from gen3_sim.builtin_motion import SinusoidalBaseMotion  # noqa: E402
-from gen3_sim.dynamics import ArmOnMovingBase  # noqa: E402
-from uncertainty_observer.observer import ObserverParams, TimeConstantObserver  # noqa: E402
-
 JOINTS = [f"joint_{i}" for i in range(1, 8)]
+SEAS = {"inner_bay": "inner_bay_ss1", "open_sea": "open_sea_ss3"}
+NOISES = ("encoders", 0.001, 0.005)
+DELAYS_MS = (0.0, 2.0, 5.0, 10.0)
+ESTIMATORS = ("tick_fit", "paper")
 
 
-def load_recording(path):
-    """Joint states (stamp ns, velocity, position), commands and true T_m of a recording, in our joint order."""
-    from usv_motion_player.bag_io import BagReader
+def observer_params(**kw):
+    """ObserverParams of config/uncertainty_observer.yaml (as the node reads it), with changes."""
+    import yaml
 
-    def ns(st):
-        return st.sec * 1_000_000_000 + st.nanosec
+    from uncertainty_observer.observer_node import PARAMS, observer_params as from_values
 
-    js, cmd, true = {}, {}, {}
-    topics = ["/joint_states", "/arm/joint_velocity_command", "/gen3_sim/true_time_constants"]
-    for topic, msg, _ in BagReader(path).messages(topics):
-        idx = {n: i for i, n in enumerate(msg.name)}
-        t = ns(msg.header.stamp)
-        if topic == topics[0]:
-            js[t] = ([msg.velocity[idx[j]] for j in JOINTS], [msg.position[idx[j]] for j in JOINTS])
-        elif topic == topics[1]:
-            cmd[t] = np.array([msg.velocity[idx[j]] for j in JOINTS])
+    values = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in PARAMS.items()}
+    values.update(yaml.safe_load((ROOT / "config" / "uncertainty_observer.yaml").read_text())
+                  ["observer_node"]["ros__parameters"])
+    return replace(from_values(values), **kw)
+
+
+def collect(sea: str, noise, delay_ms: float, duration: float, seed: int) -> list:
+    """Joint states, commands and true T_m of one cell (closed_loop's samples list)."""
+    import yaml
+
+    from arm_mpc_controller.controller_node import config_from_params, spec_for
+    from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+    from experiment.world import load_world
+    from gen3_sim.command_path import CommandPath
+    from gen3_sim.dynamics import plant_errors_from_params
+    from gen3_sim.sensors import EncoderSpec, JointEncoders
+    from gen3_sim.sim_node import PARAMS as SIM
+    from usv_motion_player.base_motion import load_base_motion
+
+    world = load_world("realistic")
+    sim = {k: v.default for k, v in SIM.items()}
+    sim.update(yaml.safe_load((ROOT / "config" / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"])
+    sim.update(world.params("sim_node"))
+    sim["plant_seed"] = int(sim["plant_seed"]) + seed
+    ctl = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in spec_for("mpc_node").items()}
+    ctl.update(yaml.safe_load((ROOT / "config" / "arm_mpc_controller.yaml").read_text())["mpc_node"]
+               ["ros__parameters"])
+    ctl["controller"] = "mpc_fixed_tm"
+    cfg = config_from_params(ctl)
+    sim_kwargs = {"q0": tuple(sim["initial_joint_positions"]), "T_m": sim["T_m"], "T_i": sim["servo_T_i"],
+                  "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
+                  "base_offset_xyz": tuple(sim["base_offset_xyz"]), "base_offset_rpy": tuple(sim["base_offset_rpy"]),
+                  "plant": plant_errors_from_params(sim)}
+    jitter = min(sim["command_jitter_s"], delay_ms * 1e-3)
+    path = CommandPath(delay_ms * 1e-3, jitter, seed=sim["plant_seed"])
+    if noise == "encoders":
+        spec = EncoderSpec(position_resolution=sim["encoder_resolution_rad"], velocity_source="difference")
+    else:
+        spec = EncoderSpec(position_resolution=0.0, velocity_source="exact", velocity_noise_std=float(noise))
+    enc = JointEncoders(spec, n=7, period_s=sim["physics_dt"], seed=int(sim["noise_seed"]) + seed)
+    samples: list = []
+    track = load_base_motion(ROOT / "bags" / SEAS[sea])
+    run_closed_loop(track, cfg, duration, 0.0, sim_kwargs=sim_kwargs, command_path=path, encoders=enc,
+                    samples=samples)
+    return samples
+
+
+def replay(samples: list, params, warmup: float, inertia) -> dict:
+    """Feed one cell's samples to an observer as observer_node does and score it against the true T_m."""
+    from uncertainty_observer.observer import TimeConstantObserver
+
+    obs = TimeConstantObserver(params, inertia=inertia)
+    tc = params.t_c
+    cmds, true, js = {}, {}, []
+    for s in samples:
+        if s[0] == "T":
+            true[round(s[1] / tc)] = s[2]
         else:
-            true[t] = [msg.position[idx[j]] for j in JOINTS]
-    return js, cmd, true
-
-
-def replay(js, cmd, obs, t_c_ns):
-    """Feed the joint states to ``obs`` as observer_node's _drain does; T_m at every tick and CPU s/sample."""
-    last = np.zeros(7)
-    out, cpu = {}, 0.0
-    first = True
-    for t in sorted(js):
-        v, q = js[t]
-        fresh = True
-        if first:
-            u, first = last, False
-        else:
-            k = ((t - 1) // t_c_ns) * t_c_ns  # t_k < stamp <= t_k + t_c
-            if k in cmd:
-                u = last = cmd[k]
-            else:
-                u, fresh = last, False
+            js.append(s)
+            cmds[max(int(np.ceil(s[0] / tc - 1e-6)) - 1, 0)] = s[3]  # the command over (t_k, t_k + t_c]
+    ks = sorted(cmds)
+    i, est, sd = 0, [], []
+    cpu = 0.0
+    for t, q, v, _ in js:
         c0 = time.process_time()
-        obs.update(t * 1e-9, v, u, command_fresh=fresh, q=q)
+        while i < len(ks) and ks[i] * tc < t - 1e-9:  # every command stamped before this joint state
+            obs.command(ks[i] * tc, cmds[ks[i]])
+            i += 1
+        obs.update(t, v, q)
         cpu += time.process_time() - c0
-        if t % t_c_ns == 0:
-            out[t] = obs.T_m.copy()
-    return out, cpu / max(len(js), 1)
+        k = round(t / tc)
+        if abs(t / tc - k) < 1e-6 and k * tc >= warmup and k in true:
+            est.append((obs.T_m.copy(), np.asarray(true[k])))
+            sd.append(obs.T_m_std / obs.T_m)
+    E = np.array([e for e, _ in est])
+    T = np.array([t for _, t in est])
+    per_joint = np.median(np.abs(E - T) / T, axis=0) * 100
+    return {"median_pct": float(np.median(per_joint)), "worst_pct": float(per_joint.max()),
+            "per_joint_pct": per_joint.round(1).tolist(), "rel_std_pct": float(np.median(np.array(sd)) * 100),
+            "true_T_m_median_ms": (np.median(T, axis=0) * 1e3).round(1).tolist(),
+            "delay_estimate_ms": obs.command_delay * 1e3, "us_per_sample": 1e6 * cpu / max(len(js), 1)}
 
 
-def recording_main(a, over) -> int:
+def cell(args) -> dict:
+    sea, noise, delay_ms, duration, warmup, seed = args
     from uncertainty_observer.observer_node import model_inertia
 
+    samples = collect(sea, noise, delay_ms, duration, seed)
+    inertia = model_inertia()
+    out = {"sea": sea, "noise": noise, "delay_ms": delay_ms}
+    for est in ESTIMATORS:
+        out[est] = replay(samples, observer_params(estimator=est, command_delay_s=delay_ms * 1e-3), warmup, inertia)
+    return out
+
+
+def markdown(rows: list, a) -> str:
+    lines = [f"# T_m observer over noise and command delay (realistic plant, {a.duration:g} s, scored after "
+             f"{a.warmup:g} s, plant seed +{a.seed})", "",
+             "Each cell: median over joints of the per-joint median |T̂ − T|/T in % / the worst joint's (the "
+             "median reported std relative to T̂ in brackets).", ""]
+    delays = sorted({r["delay_ms"] for r in rows})
+    for est in ESTIMATORS:
+        lines += [f"## estimator: {est}", "", "| sea | joint-velocity noise | "
+                  + " | ".join(f"delay {d:g} ms" for d in delays) + " |", "|---|---|" + "---|" * len(delays)]
+        for sea in dict.fromkeys(r["sea"] for r in rows):
+            for noise in dict.fromkeys(r["noise"] for r in rows):
+                cells = []
+                for d in delays:
+                    r = next((x for x in rows if x["sea"] == sea and x["noise"] == noise and x["delay_ms"] == d),
+                             None)
+                    cells.append("–" if r is None else f"{r[est]['median_pct']:.1f} / {r[est]['worst_pct']:.0f} "
+                                 f"({r[est]['rel_std_pct']:.0f})")
+                label = "encoders (quantised, differenced)" if noise == "encoders" else f"white {noise} rad/s"
+                lines.append(f"| {sea} | {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def recording_main(a) -> int:
+    """Score the observer on a recorded run's own joint states and commands (run_experiment.py's recording)."""
+    from usv_motion_player.bag_io import BagReader
+    from uncertainty_observer.observer_node import model_inertia
+
+    topics = ["/joint_states", "/arm/joint_velocity_command", "/gen3_sim/true_time_constants"]
+    samples, cmd = [], {}
     try:
-        js, cmd, true = load_recording(a.recording)
+        msgs = list(BagReader(a.recording).messages(topics))
     except Exception as e:  # a missing or unreadable recording: one line
         print(f"observer_tm: cannot read recording {a.recording}: {e}", file=sys.stderr)
         return 2
-    if not js or not cmd or not true:
+    for topic, msg, _ in msgs:
+        idx = {n: i for i, n in enumerate(msg.name)}
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if topic == topics[1]:
+            cmd[round(t / 0.01)] = np.array([msg.velocity[idx[j]] for j in JOINTS])
+        elif topic == topics[2]:
+            samples.append(("T", t, [msg.position[idx[j]] for j in JOINTS]))
+        else:
+            samples.append((t, np.array([msg.position[idx[j]] for j in JOINTS]),
+                            np.array([msg.velocity[idx[j]] for j in JOINTS]), None))
+    js = sorted((s for s in samples if s[0] != "T"), key=lambda s: s[0])
+    if not js or not cmd or len(js) == len(samples):
         print(f"observer_tm: {a.recording} lacks /joint_states, commands or /gen3_sim/true_time_constants",
               file=sys.stderr)
         return 2
-    p = ObserverParams(**over)
-    obs = TimeConstantObserver(p, inertia=None if a.no_decouple else model_inertia())
-    est, cost = replay(js, cmd, obs, int(round(p.t_c * 1e9)))
-    stamps = [t for t in sorted(est) if t in true and t / 1e9 >= a.warmup]
-    if not stamps:
-        print(f"observer_tm: no tick after the {a.warmup} s warm-up with a true T_m", file=sys.stderr)
-        return 2
-    E = np.array([est[t] for t in stamps])
-    T = np.array([true[t] for t in stamps])
-    per_joint = np.median(np.abs(E - T) / T, axis=0) * 100
-    out = {"recording": str(a.recording), "decoupled": not a.no_decouple, "ticks_scored": len(stamps),
-           "median_error_pct": float(np.median(per_joint)), "per_joint_median_error_pct": per_joint.round(2).tolist(),
-           "worst_joint_error_pct": float(per_joint.max()), "observer_cpu_us_per_sample": 1e6 * cost,
-           "fit_b_weight": obs.fit_weight.round(3).tolist(), "counters": obs.counters.as_dict()}
-    if a.json:
-        print(json.dumps(out))
-    else:
-        print(f"T_m observer replayed on {a.recording} ({'decoupled' if out['decoupled'] else 'independent'}), "
-              f"{len(stamps)} ticks after {a.warmup} s")
-        print(f"median |T_est - T_true|/T_true: {out['median_error_pct']:.2f} %  (target <= 10 %)   worst joint "
-              f"{out['worst_joint_error_pct']:.2f} %")
-        print("per joint [%]:", " ".join(f"{x:6.2f}" for x in per_joint))
-        print(f"observer cost: {out['observer_cpu_us_per_sample']:.1f} us CPU per 7-joint sample")
+    merged = [s for s in samples if s[0] == "T"]
+    zero = np.zeros(7)
+    for t, q, v, _ in js:
+        k = max(int(np.ceil(t / 0.01 - 1e-6)) - 1, 0)
+        merged.append((t, q, v, cmd.get(k, zero)))
+    out = {"recording": str(a.recording)}
+    for est in ESTIMATORS:
+        out[est] = replay(merged, observer_params(estimator=est, command_delay_s=a.delay_ms * 1e-3), a.warmup,
+                          model_inertia())
+    print(json.dumps(out) if a.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
     return 0
-
-
-def sim_inertia(sim):
-    """M(q) of the simulator's model with the armature (the model the controllers use; the truth is not used)."""
-    from uncertainty_observer.observer_node import model_inertia
-
-    return model_inertia(sim.gm)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--noise", type=float, default=1e-3, help="joint-velocity measurement noise std [rad/s]")
-    ap.add_argument("--amplitude", type=float, default=0.3, help="command amplitude [rad/s]")
-    ap.add_argument("--sea", choices=("calm", "rough", "none"), default="rough", help="base motion")
-    ap.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override an ObserverParams field, e.g. --set c_rate=3")
-    ap.add_argument("--recording", metavar="PATH", help="replay a recorded run instead of simulating (see above)")
-    ap.add_argument("--warmup", type=float, default=5.0, help="--recording: sim seconds not scored (default 5)")
-    ap.add_argument("--no-decouple", action="store_true", help="no inertia decoupling (the independent estimate)")
+    ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds per cell")
+    ap.add_argument("--warmup", type=float, default=10.0, help="seconds not scored (the fit pools over 20 s)")
+    ap.add_argument("--seed", type=int, default=0, help="added to the world's plant and noise seeds")
+    ap.add_argument("--jobs", type=int, default=2, help="cells at once (processes)")
+    ap.add_argument("--quick", action="store_true", help="a small grid (smoke run)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--out", default=str(ROOT / "out" / "observer_tm"), help="directory for table.md, results.json")
+    ap.add_argument("--recording", metavar="PATH", help="score a recorded run instead of the grid")
+    ap.add_argument("--delay-ms", type=float, default=0.0, help="--recording: the command delay the observer is told")
     a = ap.parse_args(argv)
-    if a.duration <= 1.0:
-        print("observer_tm: --duration must be > 1 s (the first second is not scored)", file=sys.stderr)
-        return 2
-    rng = np.random.default_rng(a.seed)
-    sim = ArmOnMovingBase(noise_velocity=a.noise, seed=a.seed)
-    amp = {"calm": (0, 0, 0.03, 0.03, 0.03, 0), "rough": (0.1, 0.1, 0.3, 0.1, 0.08, 0.02),
-           "none": (0,) * 6}[a.sea]
-    base = SinusoidalBaseMotion(amplitudes=amp, periods=(7, 6, 5, 4, 4.5, 9))
-    over = {}
-    for kv in a.set:
-        key, _, val = kv.partition("=")
-        if not hasattr(ObserverParams, key) or not val:
-            print(f"observer_tm: --set {kv}: expected KEY=VALUE with KEY an ObserverParams field", file=sys.stderr)
-            return 2
-        try:
-            over[key] = json.loads(val)
-        except ValueError:
-            print(f"observer_tm: --set {kv}: VALUE must be a JSON number/list", file=sys.stderr)
-            return 2
-    try:
-        ObserverParams(**over).check()
-    except ValueError as e:
-        print(f"observer_tm: {e}", file=sys.stderr)
-        return 2
     if a.recording:
-        return recording_main(a, over)
-    obs = TimeConstantObserver(ObserverParams(**over), inertia=None if a.no_decouple else sim_inertia(sim))
-    dt, tc = sim.dt, obs.p.t_c
-    n_sub = int(round(tc / dt))
-    steps = int(round(a.duration / tc))
-    acc = sim.gm.acceleration_limits
-    vlim = np.minimum(sim.gm.velocity_limits, a.amplitude)
-    u = np.zeros(7)
-    q_home = sim.q.copy()
-    errs, t_obs = [], 0.0
-    t0 = time.perf_counter()
-    q_meas, v_meas = sim.measure()[:2]
-    obs.update(0.0, v_meas, u)
-    for k in range(steps):
-        # Band-limited random command: a random acceleration step per period within the acceleration limits,
-        # pulled back towards zero velocity and towards q_home so the arm stays in its workspace.
-        target = rng.uniform(-1, 1, 7) * vlim - 0.5 * (sim.q - q_home)
-        u = u + np.clip(target - u, -acc * tc, acc * tc)
-        u = np.clip(u, -vlim, vlim)
-        for j in range(n_sub):
-            t = k * tc + j * dt
-            sim.step(u, base.state(t))
-            meas = sim.measure()
-            tt = (k * n_sub + j + 1) * dt
-            s = time.process_time()  # CPU time: the machine is shared, wall time is noisy
-            obs.update(tt, meas[1], u, q=meas[0])
-            t_obs += time.process_time() - s
-        if (k + 1) * tc > 1.0:
-            T_true = sim.true_time_constants()
-            errs.append(np.abs(obs.T_m - T_true) / T_true)
-    wall = time.perf_counter() - t0
-    errs = np.array(errs) * 100
-    per_joint = np.median(errs, axis=0)
-    out = {"median_error_pct": float(np.median(errs)), "per_joint_median_error_pct": per_joint.round(2).tolist(),
-           "p90_error_pct": float(np.percentile(errs, 90)), "T_true_final": sim.true_time_constants().round(4).tolist(),
-           "T_est_final": obs.T_m.round(4).tolist(), "observer_us_per_sample": 1e6 * t_obs / (steps * n_sub),
-           "duration_s": a.duration, "sea": a.sea, "noise": a.noise, "wall_s": wall, "counters": obs.counters.as_dict()}
-    if a.json:
-        print(json.dumps(out))
+        return recording_main(a)
+    if not a.duration > a.warmup >= 0:
+        print("observer_tm: need --duration > --warmup >= 0", file=sys.stderr)
+        return 2
+    if a.jobs < 1:
+        print("observer_tm: --jobs must be >= 1", file=sys.stderr)
+        return 2
+    if a.quick:
+        grid = [("open_sea", n, d) for n in ("encoders", 0.005) for d in (0.0, 2.0)]
     else:
-        print(f"T_m observer on gen3_sim closed loop ({a.duration:.0f} s, base '{a.sea}', noise {a.noise} rad/s)")
-        print(f"median |T_est - T_true|/T_true after 1 s: {out['median_error_pct']:.2f} %  (target <= 10 %)"
-              f"   p90 {out['p90_error_pct']:.2f} %")
-        print("per joint [%]:", " ".join(f"{x:6.2f}" for x in per_joint))
-        print("T_true:", out["T_true_final"], "\nT_est: ", out["T_est_final"])
-        print(f"observer cost: {out['observer_us_per_sample']:.1f} us CPU per 7-joint sample")
+        grid = [(s, n, d) for s in SEAS for n in NOISES for d in DELAYS_MS]
+    jobs = [(s, n, d, a.duration, a.warmup, a.seed) for s, n, d in grid]
+    t0 = time.time()
+    if a.jobs == 1:
+        rows = [cell(j) for j in jobs]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(a.jobs) as pool:
+            rows = pool.map(cell, jobs)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(rows, indent=1))
+    md = markdown(rows, a)
+    (out / "table.md").write_text(md)
+    if a.json:
+        print(json.dumps({"rows": rows, "wall_s": time.time() - t0}))
+    else:
+        print(md)
+        print(f"({len(rows)} cells in {time.time() - t0:.0f} s; written to {out})")
     return 0
 
 

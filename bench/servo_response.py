@@ -28,13 +28,13 @@ for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_
 
 from experiment.world import WorldError, load_world  # noqa: E402
 from gen3_sim.command_path import CommandPath  # noqa: E402
-from gen3_sim.dynamics import ArmOnMovingBase, command_step_response as respond  # noqa: E402
-from gen3_sim.sim_node import PARAMS as SIM, SimNode  # noqa: E402
+from gen3_sim.dynamics import ArmOnMovingBase, command_step_response as respond, plant_errors_from_params  # noqa: E402,E501
+from gen3_sim.sim_node import PARAMS as SIM  # noqa: E402
 
 
 def plant_of(world):
     p = {**{k: v.default for k, v in SIM.items()}, **world.params("sim_node")}
-    plant = SimNode._plant_errors(p)
+    plant = plant_errors_from_params(p)
     path = lambda: CommandPath(p["command_delay_s"], p["command_jitter_s"], p["command_hold_period_s"],  # noqa: E731
                                p["command_hold_phase_s"], seed=p["plant_seed"])
     return ArmOnMovingBase(plant=plant, T_m=p["T_m"], T_i=p["servo_T_i"], armature=p["armature"]), path, p

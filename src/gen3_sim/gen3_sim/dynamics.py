@@ -149,6 +149,20 @@ class PlantErrors:
                 or any(x != 1.0 for x in self.link_mass_scale))
 
 
+def plant_errors_from_params(p: dict) -> PlantErrors:
+    """The plant's errors from sim_node's parameters (a world's sim_node section over config/gen3_sim.yaml); the
+    random ones drawn from plant_seed (one draw per run)."""
+    rng = np.random.default_rng([int(p["plant_seed"]), 505])
+    arm = 1.0 + rng.uniform(-1.0, 1.0, 7) * p["armature_error"]
+    links = 1.0 + rng.uniform(-1.0, 1.0, 7) * p["link_mass_error"]
+    return PlantErrors(payload_mass=p["payload_mass"], payload_com=tuple(p["payload_com"]),
+                       payload_radius=p["payload_radius"], armature_scale=tuple(arm),
+                       link_mass_scale=tuple(links), coulomb=tuple(p["friction_coulomb"]),
+                       static=tuple(p["friction_static"]), viscous=tuple(p["friction_viscous"]),
+                       stribeck_velocity=p["friction_stribeck_velocity"],
+                       smoothing_velocity=p["friction_smoothing_velocity"])
+
+
 def perturbed_model(model: pin.Model, errors: PlantErrors, ee_frame: str = "end_effector_link",
                     first_joint: int = 1) -> pin.Model:
     """A copy of ``model`` with the link masses scaled and the payload added (``first_joint``: index of joint_1,

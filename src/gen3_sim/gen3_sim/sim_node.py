@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from . import node_utils as nu
 from .builtin_motion import SinusoidalBaseMotion
 from .command_path import CommandPath
-from .dynamics import ArmOnMovingBase, BaseState, PlantErrors
+from .dynamics import ArmOnMovingBase, BaseState, plant_errors_from_params
 from .model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
                     load_gen3_model)
 from .sensors import DATUM, EncoderSpec, GnssSpec, HullImu, ImuSpec, JointEncoders, RtkGnss
@@ -200,7 +200,7 @@ class SimNode(Node):
                 f"node '{node_name}': control_period ({p['control_period']}) must be a multiple of "
                 f"joint_state_period ({p['joint_state_period']}), itself a multiple of physics_dt ({p['physics_dt']})")
         try:
-            plant = self._plant_errors(p)
+            plant = plant_errors_from_params(p)
             kortex = p["limits_profile"] == "kortex_driver"
             self.arm = ArmOnMovingBase(
                 self.model, q0=p["initial_joint_positions"], dt=self.dt_ns * 1e-9,
@@ -316,19 +316,6 @@ class SimNode(Node):
             self.timer = self.create_timer(0.001 if free_run else 0.01, self._pump)
         else:
             self.timer = self.create_timer(self.tc_ns * 1e-9, self._realtime_tick)
-
-    @staticmethod
-    def _plant_errors(p) -> PlantErrors:
-        """The plant's errors from the parameters; the random ones drawn from plant_seed (one draw per run)."""
-        rng = np.random.default_rng([int(p["plant_seed"]), 505])
-        arm = 1.0 + rng.uniform(-1.0, 1.0, 7) * p["armature_error"]
-        links = 1.0 + rng.uniform(-1.0, 1.0, 7) * p["link_mass_error"]
-        return PlantErrors(payload_mass=p["payload_mass"], payload_com=tuple(p["payload_com"]),
-                           payload_radius=p["payload_radius"], armature_scale=tuple(arm),
-                           link_mass_scale=tuple(links), coulomb=tuple(p["friction_coulomb"]),
-                           static=tuple(p["friction_static"]), viscous=tuple(p["friction_viscous"]),
-                           stribeck_velocity=p["friction_stribeck_velocity"],
-                           smoothing_velocity=p["friction_smoothing_velocity"])
 
     @staticmethod
     def _make_hull_sensors(p) -> dict:
