@@ -587,8 +587,9 @@ def parse_args(argv=None):
     src.add_argument("--scenario", choices=[*SCENARIOS, "all"], help="a bundled bag (default: all)")
     src.add_argument("--bag", type=Path, help="a rosbag2 directory or .mcap file of your own")
     ap.add_argument("--base-topic", default="", help="the base-motion topic, when its type alone does not decide")
-    ap.add_argument("--controller", choices=[*CONTROLLERS, "all"], default="all",
-                    help="control law (all = ik, dls, mpc, mpc_fixed_tm, mpc_true_tm, oracle)")
+    ap.add_argument("--controller", default="all", metavar="LAW[,LAW...]",
+                    help=f"control law(s), comma-separated, of {', '.join(CONTROLLERS)}; all = every one "
+                         "(default)")
     ap.add_argument("--seeds", type=int, default=1,
                     help="realisations per bundled scenario: the bundled bag plus N-1 bags generated with make_bags "
                          "seeds 2..N (same sea state) into <out>/bags/ (default 1)")
@@ -650,7 +651,11 @@ def plan_runs(args) -> list[Run]:
             load_base_motion(path, base_topic=args.base_topic or None)
         except BagError as e:
             raise ExperimentError(str(e)) from None
-    controllers = ALL_CONTROLLERS if args.controller == "all" else [args.controller]
+    controllers = ALL_CONTROLLERS if args.controller == "all" else [c.strip() for c in args.controller.split(",")]
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers:
+        raise ExperimentError(f"--controller {args.controller}: unknown law {', '.join(unknown) or '(none)'}; "
+                              f"use all or a comma-separated list of {', '.join(CONTROLLERS)}")
     base = args.domain_base if args.domain_base is not None else 100 + os.getpid() % 60
     worlds = [world_of(w).name for w in args.world]  # checked before any node starts
     runs = []

@@ -38,9 +38,13 @@ def test_mpc_step_bench_prints_the_issue_keys():
     assert r["mpc_statuses"] == {"solved": 100}
 
 
-def test_observer_bench_scores_a_short_run():
-    r = run_bench("observer_tm.py", "--duration", "3")
-    assert 0 <= r["median_error_pct"] < 100
+def test_observer_bench_scores_both_estimators_on_each_cell(tmp_path):
+    r = run_bench("observer_tm.py", "--quick", "--duration", "3", "--warmup", "1", "--jobs", "1",
+                  "--out", str(tmp_path))
+    assert len(r["rows"]) == 4 and (tmp_path / "table.md").exists()
+    for row in r["rows"]:
+        for est in ("tick_fit", "paper"):
+            assert 0 <= row[est]["median_pct"] <= row[est]["worst_pct"] and row[est]["rel_std_pct"] > 0
 
 
 @pytest.mark.parametrize("bag", ["open_sea_ss3"])

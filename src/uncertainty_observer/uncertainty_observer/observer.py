@@ -488,10 +488,13 @@ class TimeConstantObserver:
         if self._pending:
             hi = min(hi, self._pending[0][0] + self.command_delay)
         self._prev_sw = t_sw
-        # The joint state the controller answered (the newest at the command's stamp) carries noise the command
-        # reacted to: in the fit it would correlate the instrument with the noise (closed-loop bias), so it is out.
-        ex = stamp - p.feedback_exclusion_s
-        samples = [x for x in self._hist if lo - 1e-9 <= x[0] <= hi + 1e-9 and not ex < x[0] <= stamp + 1e-9]
+        # Closed loop: the controller made this step from the joint state at its stamp, noise included, so that
+        # sample's noise correlates with the instrument (closed-loop bias): samples within feedback_exclusion_s
+        # of the stamp are left out (with differenced encoder velocities the next sample shares that noise),
+        # as far as they come before the switch (after it they carry the kink).
+        ex = p.feedback_exclusion_s
+        samples = [x for x in self._hist if lo - 1e-9 <= x[0] <= hi + 1e-9
+                   and not (abs(x[0] - stamp) < ex and x[0] <= max(t_sw, stamp) + 1e-9)]
         tw = np.array([x[0] for x in samples])
         if tw.size < 7 or np.sum(tw < t_sw - 1e-9) < 3 or np.sum(tw > t_sw + 1e-9) < 3:
             self.counters.ticks_short += 1
