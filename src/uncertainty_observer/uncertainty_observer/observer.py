@@ -493,9 +493,16 @@ class TimeConstantObserver:
         # of the stamp are left out (with differenced encoder velocities the next sample shares that noise),
         # as far as they come before the switch (after it they carry the kink).
         ex = p.feedback_exclusion_s
-        samples = [x for x in self._hist if lo - 1e-9 <= x[0] <= hi + 1e-9
-                   and not (abs(x[0] - stamp) < ex and x[0] <= max(t_sw, stamp) + 1e-9)]
+        samples = [x for x in self._hist if lo - 1e-9 <= x[0] <= hi + 1e-9]
+        keep = np.array([not (abs(x[0] - stamp) < ex and x[0] <= max(t_sw, stamp) + 1e-9) for x in samples],
+                        dtype=bool)
         tw = np.array([x[0] for x in samples])
+        if tw.size:  # ∫ q̇ dt over every sample (a gap would make the trapezoid coarse), then the rows out
+            Vall = np.stack([x[1] for x in samples])
+            Call = np.zeros_like(Vall)
+            np.cumsum(0.5 * (Vall[1:] + Vall[:-1]) * np.diff(tw)[:, None], axis=0, out=Call[1:])
+            samples = [x for x, k in zip(samples, keep) if k]
+            tw, C = tw[keep], Call[keep]
         if tw.size < 7 or np.sum(tw < t_sw - 1e-9) < 3 or np.sum(tw > t_sw + 1e-9) < 3:
             self.counters.ticks_short += 1
             return
@@ -523,9 +530,7 @@ class TimeConstantObserver:
             W = V
         P = self._window_projector(tau)
         r = np.maximum(tau, 0.0)
-        C = np.zeros_like(V)  # ∫ q̇ dt (trapezoid); ∫ q̇_d dt is linear in t but for the step's ramp Δu r
-        np.cumsum(0.5 * (V[1:] + V[:-1]) * np.diff(tw)[:, None], axis=0, out=C[1:])
-        Z = C - np.outer(r, du)
+        Z = C - np.outer(r, du)  # ∫ q̇ dt (trapezoid) less ∫ q̇_d dt: linear in t but for the step's ramp Δu r
         pr = P @ r
         rpr = float(pr @ r)
         a = pr @ Z
@@ -574,11 +579,14 @@ class TimeConstantObserver:
             self._solve()
 
     def _update_delay(self, tw, stamp, P, V, du, use, weight) -> None:
-        """Matched filter: which delay's ramp explains the kinks best (module docstring, Delay)."""
+        """Matched filter: which delay's step response explains the kinks best (module docstring, Delay). The
+        shape is each joint's lag response T (1 − e^{−(t − t_c)/T}) with the current T̂_m, not its ramp alone:
+        the ramp would favour early candidates wherever samples are left out before the switch."""
         R = np.maximum(tw[:, None] - (stamp + self._delays)[None, :], 0.0)  # (N, candidates)
-        PR = P @ R
-        norm = np.sqrt(np.maximum(np.einsum("kc,kc->c", PR, R), 1e-300))
-        s = weight * (PR.T @ (V * np.where(use, du, 0.0)[None, :])).sum(axis=1) / norm
+        S = self.T_m[None, None, :] * -np.expm1(-R[:, :, None] / self.T_m[None, None, :])  # (N, c, joints)
+        PS = np.einsum("kl,lcj->kcj", P, S)
+        norm = np.sqrt(np.maximum(np.einsum("kcj,kcj->cj", PS, S), 1e-300))
+        s = weight * (np.einsum("kcj,kj->cj", PS, V) / norm * np.where(use, du, 0.0)[None, :]).sum(axis=1)
         f = math.exp(-self.p.t_c / self.p.fit_window_s)
         self._dscore = f * self._dscore + s
         self._dnorm = f * self._dnorm + 1.0
