@@ -78,7 +78,7 @@ def test_layout_lockstep_buffering_and_names(rig):
     # (eq. 4 is still converging on the step the velocities made at 1 ms: the order is what shows the matching)
     assert all(m.effort[j] > m.effort[j + 1] for j in range(6)) and m.effort[0] == pytest.approx(-0.01, rel=0.3)
     assert all(math.isfinite(x) for x in list(m.position) + list(m.velocity))
-    assert obs.obs.counters.commands == 1
+    assert spin_until(lambda: obs.obs.counters.commands == 1)
 
 
 def test_bad_messages_time_backwards_and_stale_commands(rig):
@@ -126,7 +126,7 @@ def test_positions_feed_the_decoupling_and_missing_ones_are_counted(rig):
         js.publish(msg(i * MS))
     cmd.publish(msg(10 * MS))
     assert spin_until(lambda: obs.count["no_positions"] == 1 and len(got) >= 2)
-    assert obs.obs.counters.commands == 2
+    assert spin_until(lambda: obs.obs.counters.commands == 2)
     assert spin_until(lambda: any(kv.key == "decoupled" and kv.value == "True"
                                   for d in diags for kv in d.status[0].values))
 

@@ -325,6 +325,11 @@ def _make_class():
             stale = self.stale_now
             level = WARN if stale else OK
             msg = "commands stale: T_m held" if stale else "ok"
+            rel = self.obs.T_m_std / T
+            unsure = [j for j, r in zip(self.joints, rel) if r > 0.5]
+            if unsure and not stale:  # not a fault: the MPC's gate keeps these joints near the nominal T_m
+                msg = (f"T_m uncertain (std > 50 %) on {', '.join(unsure)}: too little excitation for the noise"
+                       if self.obs.counters.periods_updated else "T_m not yet estimated: nominal")
             vals = dict(self.count)
             vals.update({"observer_" + k: v for k, v in oc.as_dict().items()})
             vals.update(commands_stale=stale, buffered=len(self.buffer),

@@ -11,12 +11,13 @@ PAPER = {
     ("open_sea", "ik"): (2.1 / 0.58, 0.52 / 0.5, " (derived)"),
     ("open_sea", "mpc"): (2.1, 0.52, ""),
 }
-CONTROLLER_ORDER = ["ik", "dls", "mpc_fixed_tm", "mpc", "oracle"]
+CONTROLLER_ORDER = ["ik", "dls", "mpc_fixed_tm", "mpc", "mpc_true_tm", "oracle"]
 LABELS = {
     "ik": "IK (Jacobian transpose, the paper's baseline)",
     "dls": "DLS + velocity feed-forward (MoveIt-Servo-like)",
     "mpc": "MPC (observer T_m + AR predictor)",
     "mpc_fixed_tm": "MPC, nominal T_m (observer off)",
+    "mpc_true_tm": "MPC told the true T_m (not realisable)",
     "oracle": "MPC told the true future (not realisable)",
 }
 
