@@ -54,13 +54,12 @@ is removed (an inelastic stop).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from .model import Gen3Model, load_gen3_model
+from .model import LAG_FIT_GRID, Gen3Model, lag_fit, load_gen3_model
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -374,7 +373,7 @@ class ArmOnMovingBase:
         """The arm's own compensation: gravity for an upright, still base (it does not know the deck moves)."""
         return pin.computeGeneralizedGravity(self.gm.model, self.fixd, self.gm.pin_q(q)).copy()
 
-    _TM_GRID = np.arange(1, 251) * 1e-3  # the step response's first 0.25 s (5 T_m), at the 1 kHz loop
+    _TM_GRID = LAG_FIT_GRID  # the step response's first 0.25 s (5 T_m), at the 1 kHz loop
 
     def step_response(self, q=None) -> np.ndarray:
         """(250, 7): joint i's velocity after a unit step in its own command, at 1 ms steps over 0.25 s, every
@@ -422,29 +421,7 @@ class ArmOnMovingBase:
         coupling through M and the inertia the model lacks (a payload, armature errors) move it, which is the
         observer's work. Golden-section search on T in [5 ms, 1 s], all joints at once (about 0.5 ms).
         """
-        y = self.step_response(q)  # (T, n)
-        t = self._TM_GRID[:, None]
-
-        def cost(T):
-            return np.sum((y - (1.0 - np.exp(-t / T))) ** 2, axis=0)
-
-        lo, hi = np.full(self.n, 0.005), np.full(self.n, 1.0)
-        g = (math.sqrt(5.0) - 1.0) / 2.0
-        a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-        fa, fb = cost(a), cost(b)
-        for _ in range(28):  # the bracket shrinks to 0.618^28 of 1 s: 1.4 us
-            left = fa < fb  # the minimum is in [lo, b]: b becomes hi, a becomes b, a new a
-            hi = np.where(left, b, hi)
-            lo = np.where(left, lo, a)
-            keep = np.where(left, a, b)  # the interior point that stays, with its cost
-            f_keep = np.where(left, fa, fb)
-            new = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-            f_new = cost(new)
-            a = np.where(left, new, keep)
-            b = np.where(left, keep, new)
-            fa = np.where(left, f_new, f_keep)
-            fb = np.where(left, f_keep, f_new)
-        return 0.5 * (lo + hi)
+        return lag_fit(self.step_response(q))
 
     # -- servo -----------------------------------------------------------------------------------
     def clamp_command(self, v_cmd):

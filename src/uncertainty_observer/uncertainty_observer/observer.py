@@ -1,4 +1,4 @@
-"""Online estimation of each joint's first-order time constant T_m (pure: numpy only, no rclpy).
+"""Online estimation of each joint's first-order time constant T_m (pure: numpy and the shared model's lag fit, no rclpy).
 
 Model (paper eq. 1, 3): joint i follows its command q̇_d,i as the lag 1/(1 + T_m,i s). The real joint (a PI
 velocity servo, gen3_sim.dynamics; on a Gen3 the drive's own loop) adds what the lag does not model: the
@@ -175,14 +175,13 @@ def implicit_correction(p, A, B, C, iterations: int = 60):
     return e, s
 
 
-_FIT_GRID = np.arange(1, 251) * 1e-3  # the first 0.25 s (5 nominal T_m) at 1 ms
-
-
 def first_order_fit(Theta) -> np.ndarray:
-    """Per joint i, the T of the lag 1 − e^{−t/T} closest in least squares over 0.25 s to joint i's velocity after
-    a unit step in its own command, for the coupled joints v̇ = Θ (u − v): y_i(t) = [I − e^{−Θt}]_ii (one
-    eigendecomposition; golden-section search on T in [5 ms, 1 s], all joints at once). NaN where Θ is not a
-    stable coupling (an eigenvalue with real part <= 0)."""
+    """Per joint i, the T of the lag closest in least squares to joint i's velocity after a unit step in its own
+    command, for the coupled joints v̇ = Θ (u − v): y_i(t) = [I − e^{−Θt}]_ii (one eigendecomposition, then
+    gen3_sim.model.lag_fit, the definition the simulator's true T_m uses). NaN where Θ is not a stable coupling
+    (an eigenvalue with real part <= 0)."""
+    from gen3_sim.model import LAG_FIT_GRID, lag_fit
+
     lam, V = np.linalg.eig(np.asarray(Theta, dtype=float))
     n = lam.size
     if not np.all(np.isfinite(lam)) or np.any(lam.real <= 0):
@@ -191,30 +190,8 @@ def first_order_fit(Theta) -> np.ndarray:
         Vi = np.linalg.inv(V)
     except np.linalg.LinAlgError:
         return np.full(n, np.nan)
-    t = _FIT_GRID[:, None]
-    y = 1.0 - np.real(np.exp(-np.outer(_FIT_GRID, lam)) @ (V.T * Vi))  # (T, n): diagonal of I − V e^{−Λt} V⁻¹
-    y = np.real(y)
-
-    def cost(T):
-        return np.sum((y - (1.0 - np.exp(-t / T))) ** 2, axis=0)
-
-    lo, hi = np.full(n, 0.005), np.full(n, 1.0)
-    g = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-    fa, fb = cost(a), cost(b)
-    for _ in range(28):
-        left = fa < fb
-        hi = np.where(left, b, hi)
-        lo = np.where(left, lo, a)
-        keep = np.where(left, a, b)
-        f_keep = np.where(left, fa, fb)
-        new = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-        f_new = cost(new)
-        a = np.where(left, new, keep)
-        b = np.where(left, keep, new)
-        fa = np.where(left, f_new, f_keep)
-        fb = np.where(left, f_keep, f_new)
-    return 0.5 * (lo + hi)
+    # the diagonal of I − V e^{−Λt} V⁻¹ on the grid
+    return lag_fit(1.0 - np.real(np.exp(-np.outer(LAG_FIT_GRID, lam)) @ (V.T * Vi)))
 
 
 @dataclass

@@ -13,7 +13,6 @@ Gen3 model (the nominal one the controllers use, armature included) into the tic
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 
 import numpy as np
