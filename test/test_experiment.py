@@ -135,6 +135,24 @@ def test_bad_option_is_refused(tmp_path):
     assert res.returncode == 2 and "--duration" in res.stderr and "Traceback" not in res.stderr
 
 
+def test_an_unknown_law_in_the_controller_list_is_one_line(tmp_path):
+    res = subprocess.run([*SCRIPT, "--controller", "mpc,mpc_magic", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.returncode == 1 and len(lines) == 1 and "mpc_magic" in lines[0], res.stderr
+
+
+def test_only_mpc_true_tm_is_wired_to_the_true_time_constants(tmp_path):
+    def controller_params(kind):
+        run = run_experiment.Run("open_sea", ROOT / "bags" / "open_sea_ss3", kind, 2.0, "lockstep", tmp_path,
+                                 _domain(), "", world="realistic")
+        return run_experiment.run_overrides(run)[run.controller_node]["ros__parameters"]
+
+    assert controller_params("mpc_true_tm")["time_constants_topic"] == "/gen3_sim/true_time_constants"
+    for kind in ("mpc", "mpc_fixed_tm", "oracle", "dls"):
+        assert "time_constants_topic" not in controller_params(kind), kind
+
+
 def test_a_recording_that_lost_end_effector_poses_is_a_fault(tmp_path):
     # DDS can lose a lagging recorder's samples; metrics from such a recording would be silently wrong.
     class Rec:
