@@ -212,6 +212,7 @@ def run_overrides(run: Run) -> dict:
         controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
     if run.controller == "mpc_true_tm":  # the simulator's true T_m, as the observer's would come (not realisable)
         controller["time_constants_topic"] = sim_config(w.get("sim_node", {}))["true_time_constants_topic"]
+        controller["time_constants_transient_local"] = True  # offered so: tick 0's is not missed
     if run.controller == "oracle":
         controller["oracle_bag_path"] = str(run.bag)
         if run.base_topic:

@@ -107,6 +107,7 @@ mpc_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"
     # Reference pose out (PoseStamped, world)
@@ -235,6 +236,7 @@ ik_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"
     # Reference pose out (PoseStamped, world)
@@ -363,6 +365,7 @@ dls_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"
     # Reference pose out (PoseStamped, world)

@@ -148,7 +148,8 @@ def test_only_mpc_true_tm_is_wired_to_the_true_time_constants(tmp_path):
                                  _domain(), "", world="realistic")
         return run_experiment.run_overrides(run)[run.controller_node]["ros__parameters"]
 
-    assert controller_params("mpc_true_tm")["time_constants_topic"] == "/gen3_sim/true_time_constants"
+    true = controller_params("mpc_true_tm")
+    assert true["time_constants_topic"] == "/gen3_sim/true_time_constants" and true["time_constants_transient_local"]
     for kind in ("mpc", "mpc_fixed_tm", "oracle", "dls"):
         assert "time_constants_topic" not in controller_params(kind), kind
 

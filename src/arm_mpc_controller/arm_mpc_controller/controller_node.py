@@ -145,6 +145,9 @@ PARAMS: dict[str, Param] = {
                              "'ca' predictor uses its linear part)"),
     "time_constants_topic": Param("/uncertainty_observer/time_constants", "Observer T_m in (JointState, "
                                   "position = T_m)"),
+    "time_constants_transient_local": Param(False, "Subscribe to time_constants_topic transient local (true for a "
+                                            "publisher that offers it so, as the sim's true T_m; a volatile "
+                                            "publisher, as the observer, then does not match)"),
     "command_topic": Param("/arm/joint_velocity_command", "Joint velocity command out (JointState)"),
     "reference_pose_topic": Param("/arm/reference_pose", "Reference pose out (PoseStamped, world)"),
     "diagnostics_topic": Param("/diagnostics", "Diagnostics out"),
@@ -343,7 +346,10 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, qos)
         self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, qos)
         self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, qos)
-        self.create_subscription(JointState, v["time_constants_topic"], self._on_time_constants, qos)
+        # The sim offers its true T_m transient local (an evaluation topic): mpc_true_tm must get tick 0's even when
+        # its subscription matched after it went out, so it subscribes so; the observer's is volatile.
+        tm_qos = reliable_qos(transient_local=v["time_constants_transient_local"])
+        self.create_subscription(JointState, v["time_constants_topic"], self._on_time_constants, tm_qos)
         # Wall-clock timers: in lockstep sim time stands still while the node waits.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v["watchdog_period_s"], self._on_watchdog, clock=steady)
