@@ -24,8 +24,8 @@ from uncertainty_observer.observer import ESTIMATORS, ObserverParams, TimeConsta
 
 
 def model_inertia(model=None):
-    """q -> M(q) + diag(armature) of the shared Gen3 model (gen3_sim.model.load_gen3_model), for the decoupled
-    tick fit (observer.py, fit b). It is the model the controllers use; no simulator state enters."""
+    """q -> M(q) + diag(armature) of the shared Gen3 model (gen3_sim.model.load_gen3_model), for the tick fit's
+    pose (observer.py). It is the nominal model the controllers use; no simulator state enters."""
     if model is None:
         from gen3_sim.model import load_gen3_model
 
@@ -205,7 +205,7 @@ def _make_class():
                 return None
             if what != "joint_states":
                 return v
-            # Positions only feed the decoupling M(q): without them (or NaN) that tick is fitted undecoupled.
+            # Positions only feed M(q) of the tick fit: a switch without them (or NaN) is not fitted.
             q = None
             if len(msg.position) == len(names):
                 q = np.array([msg.position[idx[j]] for j in self.joints], dtype=float)
@@ -213,7 +213,7 @@ def _make_class():
                     q = None
             if q is None and self.obs.inertia is not None:
                 self.count["no_positions"] += 1
-                self._warn("pos", "joint_states without finite positions: that tick's T_m fit is not decoupled")
+                self._warn("pos", "joint_states without finite positions: a command switch there is not fitted")
             return v, q
 
         # -- callbacks ---------------------------------------------------------------------------
