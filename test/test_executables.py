@@ -38,25 +38,36 @@ def test_installed_where_ros2_run_looks(pkg, exe):
     assert os.access(path, os.X_OK)
 
 
-@pytest.mark.parametrize("pkg,exe", EXECUTABLES)
-def test_node_starts_and_stops_on_sigint(pkg, exe, env, tmp_path):
-    """The node comes up (logs no error for 2 s with its default parameters) and exits 0 on Ctrl-C."""
-    path = ROOT / "install" / pkg / "lib" / pkg / exe
-    args = [str(path), "--ros-args"]
+def _node_args(pkg, exe):
+    """The installed executable with what it needs to start on its defaults (the player: a bag)."""
+    args = [str(ROOT / "install" / pkg / "lib" / pkg / exe), "--ros-args"]
     if exe == "player_node":
         args += ["-p", f"bag_path:={ROOT / 'bags' / 'inner_bay_ss1'}"]
+    return args
+
+
+def _signal_after(args, env, delay, sig, timeout, must_be_running=False):
+    """Start the node, send it ``sig`` after ``delay`` s, and return (its exit code, its output); never leaves it."""
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
-        time.sleep(2.5)
-        assert proc.poll() is None, f"{exe} exited early: {proc.stdout.read().decode(errors='replace')[-600:]}"
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=10)
+        time.sleep(delay)
+        if must_be_running:
+            early = proc.stdout.read().decode(errors="replace")[-600:] if proc.poll() is not None else ""
+            assert proc.poll() is None, f"{Path(args[0]).name} exited early: {early}"
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=timeout)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    text = out.decode(errors="replace")
-    assert proc.returncode == 0, f"{exe} exit {proc.returncode}: {text[-600:]}"
+    return proc.returncode, out.decode(errors="replace")
+
+
+@pytest.mark.parametrize("pkg,exe", EXECUTABLES)
+def test_node_starts_and_stops_on_sigint(pkg, exe, env, tmp_path):
+    """The node comes up (logs no error for 2 s with its default parameters) and exits 0 on Ctrl-C."""
+    code, text = _signal_after(_node_args(pkg, exe), env, 2.5, signal.SIGINT, 10, must_be_running=True)
+    assert code == 0, f"{exe} exit {code}: {text[-600:]}"
     assert "Traceback" not in text, text[-1200:]
 
 
@@ -87,21 +98,9 @@ def test_a_signal_at_any_moment_of_start_up_stops_the_node_in_one_line(pkg, exe,
     """A signal while the node imports Pinocchio, OSQP and rclpy or builds itself (0.3-1.5 s after the process
     started here) raised KeyboardInterrupt inside an import (a traceback, exit -2) or a C++ extension (an abort);
     now it is noted and acted on. The running node's own stop is test_node_starts_and_stops_on_sigint."""
-    path = ROOT / "install" / pkg / "lib" / pkg / exe
-    args = [str(path), "--ros-args"]
-    if exe == "player_node":
-        args += ["-p", f"bag_path:={ROOT / 'bags' / 'inner_bay_ss1'}"]
+    args = _node_args(pkg, exe)
     for delay in delays:
-        proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        try:
-            time.sleep(delay)
-            proc.send_signal(sig)
-            out, _ = proc.communicate(timeout=20)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        text = out.decode(errors="replace")
-        assert proc.returncode in (0, 130), f"{exe} after {delay} s: exit {proc.returncode}: {text[-800:]}"
+        code, text = _signal_after(args, env, delay, sig, 20)
+        assert code in (0, 130), f"{exe} after {delay} s: exit {code}: {text[-800:]}"
         for bad in ("Traceback", "terminate called", "Aborted", "core dumped"):
             assert bad not in text, f"{exe} after {delay} s: {text[-1200:]}"
