@@ -1,14 +1,18 @@
-"""Tuning sweep of the MPC: Q (position / rotation weights), R, N_p, N_c and the AR order, on the pure closed loop.
+"""Tuning sweep of the MPC: Q, R, N_p, N_c, the predictor and its window, on the pure closed loop in a world.
 
 Every point runs arm_mpc_controller.evaluation.closed_loop.run_closed_loop (gen3_sim's ArmOnMovingBase at 1 kHz
 on the bag's base motion, the Controller at 100 Hz, the observer core for 'mpc'; the nodes' lockstep timing)
-with the parameters of config/*.yaml and changes from its defaults (one knob at a time, and a few points of the
-Q_pos/Q_rot plane, whose knobs trade against each other), plus DLS and the oracle as references. Writes a Markdown
-table with each point's score (see score()), the lowest-scoring MPC point, and a PNG of mean position / attitude
-error against the MPC's CPU time per step.
+in the world of --world, built by experiment.world_loop from the nodes' own tables, config/*.yaml and the world
+file (realistic: the hull sensors and the estimator's output as the controller's base motion, the plant's
+payload, inertia errors, friction, command delay and the encoders). Each point changes the defaults in one knob
+(and a few points of the Q_pos/Q_rot plane, whose knobs trade against each other) and runs on --seeds
+realisations (the bundled bag and make_bags seeds 2..N, noise and plant seeds + N, as run_experiment.py). DLS
+(and its gain), the oracle and the plant without friction are references. Writes a Markdown table with each
+point's score (see score(): the mean over seeds), the lowest-scoring MPC point, and a PNG of mean position /
+attitude error against the MPC's CPU time per step.
 
-Usage: .venv/bin/python bench/sweep.py [--bag bags/open_sea_ss3] [--duration 40] [--warmup 10]
-       [--out out/sweep] [--quick]   (--quick: fewer points, for a smoke run)
+Usage: .venv/bin/python bench/sweep.py [--world realistic] [--seeds 3] [--jobs 2] [--scenario open_sea]
+       [--bag BAG] [--duration 40] [--warmup 10] [--out out/sweep] [--quick] [--json]
 """
 from __future__ import annotations
 
@@ -18,90 +22,117 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
-SIM_KEYS = {"initial_joint_positions": "q0", "physics_dt": "dt", "T_m": "T_m", "servo_T_i": "T_i",
-            "armature": "armature", "soft_limit_time": "soft_limit_time",
-            "gravity_compensation": "gravity_compensation", "base_offset_xyz": "base_offset_xyz",
-            "base_offset_rpy": "base_offset_rpy"}
+NO_FRICTION = {"friction_coulomb": [0.0] * 7, "friction_static": [0.0] * 7, "friction_viscous": [0.0] * 7}
 
 
-def _yaml(name: str, node: str) -> dict:
-    return yaml.safe_load((ROOT / "config" / name).read_text())[node]["ros__parameters"]
+def controller_values(kind: str, world: str = "ideal", **overrides) -> dict:
+    """The controller node's parameter values in a world: its table, config/arm_mpc_controller.yaml, the world."""
+    from experiment import world_loop
+    from experiment.world import load_world
+
+    return world_loop.controller_values(load_world(world), kind, **overrides)
 
 
-def controller_values(kind: str, **overrides) -> dict:
-    """The controller node's parameter values: its table's defaults, config/arm_mpc_controller.yaml, overrides."""
-    from arm_mpc_controller.controller_node import spec_for
-
-    v = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in spec_for("mpc_node").items()}
-    v.update(_yaml("arm_mpc_controller.yaml", "mpc_node"))
-    v.update(controller=kind, **overrides)
-    return v
+_INPUTS: dict = {}
 
 
-def sim_kwargs() -> dict:
-    y = _yaml("gen3_sim.yaml", "sim_node")
-    return {dst: (tuple(y[src]) if isinstance(y[src], list) else y[src]) for src, dst in SIM_KEYS.items()}
+def inputs_for(track, bag, world: str, seed: int, duration: float, plant: dict | None = None):
+    """experiment.world_loop.WorldInputs of (bag, world, seed), cached per process (the estimate is the costly
+    part); ``plant``: sim_node parameters changed (a reference point's plant)."""
+    from experiment import world_loop
+    from experiment.world import load_world
+    from gen3_sim.dynamics import plant_errors_from_params
+
+    key = (str(bag), world, seed, duration)
+    if key not in _INPUTS:
+        _INPUTS[key] = world_loop.world_inputs(track, load_world(world), seed, duration + 1.0)
+    inp = _INPUTS[key]
+    if not plant:
+        return inp
+    sim = {**inp.sim, **plant}
+    kw = {**inp.sim_kwargs, "plant": plant_errors_from_params(sim)}
+    return world_loop.WorldInputs(inp.world, seed, sim, inp.base, kw)
 
 
-def observer_params():
-    from uncertainty_observer.observer import ObserverParams
+def run_point(track, bag: Path, kind: str, duration: float, warmup: float, world: str = "ideal", seed: int = 1,
+              plant: dict | None = None, **overrides) -> dict:
+    from experiment import world_loop
 
-    from dataclasses import fields
-
-    # The node maps its parameters one to one onto ObserverParams: take every YAML key that is a field.
-    y = _yaml("uncertainty_observer.yaml", "observer_node")
-    kw = {f.name: (tuple(y[f.name]) if isinstance(y[f.name], list) else y[f.name])
-          for f in fields(ObserverParams) if f.name in y}
-    return ObserverParams(**kw)
-
-
-def run_point(track, bag: Path, kind: str, duration: float, warmup: float, **overrides) -> dict:
-    from arm_mpc_controller.controller_node import config_from_params
-    from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
-
-    extra = {"oracle_bag_path": str(bag)} if kind == "oracle" else {}  # checked by the node's config; the loop
-    cfg = config_from_params(controller_values(kind, **overrides, **extra))  # gives the oracle this same track
+    inp = inputs_for(track, bag, world, seed, duration, plant)
     c0 = time.process_time()
-    r = run_closed_loop(track, cfg, duration, warmup, sim_kwargs=sim_kwargs(), observer_params=observer_params())
-    return {"kind": kind, "overrides": overrides, "pos_cm": r.mean_position_error_cm,
-            "att_deg": r.mean_attitude_error_deg, "max_pos_cm": r.max_position_error_cm,
+    r = world_loop.run_world(track, inp, kind, duration, warmup, bag_path=bag, **overrides)
+    return {"kind": kind, "overrides": overrides, "plant": plant or {}, "seed": seed, "pos_cm": r.mean_position_error_cm,
+            "att_deg": r.mean_attitude_error_deg, "tilt_deg": r.mean_tilt_error_deg,
+            "max_pos_cm": r.max_position_error_cm,
             "step_ms": r.step_cpu_ms_mean, "step_ms_p99": r.step_cpu_ms_p99, "T_m_err_pct": r.time_constant_error_pct,
             "prediction_nrmse": r.prediction_nrmse, "statuses": r.statuses, "cpu_s": time.process_time() - c0}
 
 
-def grid(quick: bool) -> list[tuple[str, dict]]:
-    """The points, as overrides of config/arm_mpc_controller.yaml (whose Q_pos, Q_rot, N_c came from this sweep)."""
-    pts: list[tuple[str, dict]] = [("dls", {}), ("oracle", {}), ("mpc_fixed_tm", {}), ("mpc", {})]
+def grid(quick: bool, world: str = "ideal") -> list[tuple[str, dict, dict]]:
+    """The points (kind, controller overrides, plant overrides) around config/arm_mpc_controller.yaml's defaults
+    (with the world's), whose Q_pos, Q_rot, N_c, predictor and velocity model came from this sweep."""
+    pts: list[tuple[str, dict, dict]] = [("dls", {}, {}), ("oracle", {}, {}), ("mpc_fixed_tm", {}, {}),
+                                         ("mpc", {}, {})]
     if quick:
-        return pts + [("mpc", {"N_p": 10, "N_c": 5}), ("mpc", {"ar_order": 4})]
-    # the first tuning on the lag plant, the defaults until this sweep chose the present ones
-    pts.append(("mpc", {"Q_pos": [2000.0] * 3, "Q_rot": [500.0] * 3, "N_c": 10}))
+        return pts + [("mpc", {"N_p": 10, "N_c": 5}, {}), ("mpc", {"ar_order": 4}, {})]
+    dls_gain = float(controller_values("dls", world)["dls_gain"])
+    pts += [("dls", {"dls_gain": g}, {}) for g in (dls_gain / 2, dls_gain * 2)]
     # Q_pos and Q_rot trade position against attitude (against the fixed R: their scale is the aggressiveness)
-    for qp, qr in ((2000.0, 1000.0), (4000.0, 2000.0), (4000.0, 4000.0), (8000.0, 2000.0), (8000.0, 8000.0),
-                   (16000.0, 4000.0), (16000.0, 8000.0)):
-        pts.append(("mpc", {"Q_pos": [qp] * 3, "Q_rot": [qr] * 3}))
-    for r in (0.01, 0.25):
-        pts.append(("mpc", {"R": [r] * 7}))
-    for n_p, n_c in ((10, 5), (30, 5), (20, 3), (20, 10)):
-        pts.append(("mpc", {"N_p": n_p, "N_c": n_c}))
-    for order in (4, 12):
-        pts.append(("mpc", {"ar_order": order}))
-    pts.append(("mpc", {"predictor": "cv"}))
-    pts.append(("mpc", {"predictor": "ca"}))
-    pts.append(("mpc", {"ar_velocity_model": "twist"}))
+    for qp, qr in ((4000.0, 2000.0), (16000.0, 8000.0), (8000.0, 8000.0)):
+        pts.append(("mpc", {"Q_pos": [qp] * 3, "Q_rot": [qr] * 3}, {}))
+    pts.append(("mpc", {"R": [0.25] * 7}, {}))
+    for n_p, n_c in ((10, 5), (30, 5)):
+        pts.append(("mpc", {"N_p": n_p, "N_c": n_c}, {}))
+    pts.append(("mpc", {"ar_window_s": 10.0}, {}))
+    for vm in ("pose", "twist"):
+        pts.append(("mpc", {"ar_velocity_model": vm}, {}))
+    pts.append(("mpc", {"predictor": "cv"}, {}))
+    pts.append(("mpc", {"command_delay_s": 0.0}, {}))       # delay compensation off
+    pts.append(("mpc", {"joint_limit_time_s": 0.0}, {}))    # joint-limit damper off
+    pts.append(("mpc", {}, NO_FRICTION))                    # what a perfect friction compensation could give
     return pts
 
 
-def label(kind: str, ov: dict) -> str:
-    if not ov:
+def label(kind: str, ov: dict, plant: dict | None = None) -> str:
+    if not ov and not plant:
         return f"{kind} (defaults)"
-    return kind + " " + ", ".join(f"{k}={v[0] if isinstance(v, list) else v}" for k, v in ov.items())
+    parts = [f"{k}={v[0] if isinstance(v, list) else v}" for k, v in ov.items()]
+    if plant:
+        parts.append("plant without friction" if plant == NO_FRICTION else f"plant {plant}")
+    return kind + " " + ", ".join(parts)
+
+
+def _key(r: dict) -> str:
+    return label(r["kind"], r["overrides"], r.get("plant"))
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """One row per point: the mean over seeds of each figure, and the score (each seed against its own DLS)."""
+    dls = {r["seed"]: r for r in rows if r["kind"] == "dls" and not r["overrides"] and not r.get("plant")}
+    out: dict[str, dict] = {}
+    for r in rows:
+        out.setdefault(_key(r), {"kind": r["kind"], "overrides": r["overrides"], "plant": r.get("plant") or {},
+                                 "runs": []})["runs"].append(r)
+    agg = []
+    for key, g in out.items():
+        runs = g["runs"]
+        mean = lambda k: sum(x[k] for x in runs) / len(runs)  # noqa: E731
+        tm = [x["T_m_err_pct"] for x in runs if x["T_m_err_pct"] is not None]
+        nr = [x["prediction_nrmse"] for x in runs if x["prediction_nrmse"] is not None]
+        sc = [score(x, dls[x["seed"]]) for x in runs if x["seed"] in dls]
+        agg.append({**g, "label": key, "seeds": [x["seed"] for x in runs], "pos_cm": mean("pos_cm"),
+                    "att_deg": mean("att_deg"), "tilt_deg": mean("tilt_deg"),
+                    "max_pos_cm": max(x["max_pos_cm"] for x in runs), "step_ms": mean("step_ms"),
+                    "step_ms_p99": max(x["step_ms_p99"] for x in runs),
+                    "T_m_err_pct": sum(tm) / len(tm) if tm else None,
+                    "prediction_nrmse": sum(nr) / len(nr) if nr else None,
+                    "score": sum(sc) / len(sc) if len(sc) == len(runs) else None})
+    return agg
 
 
 def score(r: dict, dls: dict) -> float:
@@ -110,31 +141,29 @@ def score(r: dict, dls: dict) -> float:
     return r["pos_cm"] / dls["pos_cm"] + r["att_deg"] / dls["att_deg"]
 
 
-def best_realisable(rows: list[dict]) -> dict | None:
-    dls = next((r for r in rows if r["kind"] == "dls"), None)
-    mpcs = [r for r in rows if r["kind"] == "mpc"]
-    return min(mpcs, key=lambda r: score(r, dls)) if dls and mpcs else None
+def best_realisable(agg: list[dict]) -> dict | None:
+    mpcs = [r for r in agg if r["kind"] == "mpc" and not r["plant"] and r["score"] is not None]
+    return min(mpcs, key=lambda r: r["score"]) if mpcs else None
 
 
-def markdown(rows: list[dict], bag: str, duration: float, warmup: float) -> str:
-    dls = next((r for r in rows if r["kind"] == "dls"), None)
-    lines = [f"# MPC tuning sweep on {bag} ({duration:g} s, warm-up {warmup:g} s, pure closed loop)", "",
-             "| point | mean pos (cm) | mean att (deg) | score (pos/DLS + att/DLS) | max pos (cm) "
-             "| step CPU mean / p99 (ms) | T_m err (%) | prediction NRMSE |", "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
+def markdown(agg: list[dict], bag: str, world: str, seeds: int, duration: float, warmup: float) -> str:
+    lines = [f"# MPC tuning sweep on {bag}, world '{world}', {seeds} seed(s) ({duration:g} s, warm-up {warmup:g} s, "
+             "pure closed loop; figures are means over the seeds)", "",
+             "| point | mean pos (cm) | mean att (deg) | mean tilt (deg) | score (pos/DLS + att/DLS) | max pos (cm) "
+             "| step CPU mean / p99 (ms) | T_m err (%) | prediction NRMSE |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in agg:
         tm = "–" if r["T_m_err_pct"] is None else f"{r['T_m_err_pct']:.0f}"
         nr = "–" if r["prediction_nrmse"] is None else f"{r['prediction_nrmse']:.3f}"
-        sc = f"{score(r, dls):.2f}" if dls else "–"
-        lines.append(f"| {label(r['kind'], r['overrides'])} | {r['pos_cm']:.3f} | {r['att_deg']:.3f} | {sc} | "
+        sc = "–" if r["score"] is None else f"{r['score']:.2f}"
+        lines.append(f"| {r['label']} | {r['pos_cm']:.3f} | {r['att_deg']:.3f} | {r['tilt_deg']:.3f} | {sc} | "
                      f"{r['max_pos_cm']:.2f} | {r['step_ms']:.2f} / {r['step_ms_p99']:.2f} | {tm} | {nr} |")
-    best = best_realisable(rows)
+    best = best_realisable(agg)
     if best is not None:
-        lines += ["", f"Lowest score of the realisable MPC points: **{label(best['kind'], best['overrides'])}** "
-                      f"({score(best, dls):.2f})."]
+        lines += ["", f"Lowest score of the realisable MPC points: **{best['label']}** ({best['score']:.2f})."]
     return "\n".join(lines) + "\n"
 
 
-def plot(rows: list[dict], path: Path) -> None:
+def plot(agg: list[dict], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,10 +172,10 @@ def plot(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     for ax, key, unit in ((axes[0], "pos_cm", "mean position error [cm]"), (axes[1], "att_deg",
                                                                             "mean attitude error [deg]")):
-        for r in rows:
+        for r in agg:
             col = {"dls": "tab:orange", "oracle": "tab:green", "mpc_fixed_tm": "tab:purple"}.get(r["kind"], "tab:blue")
             ax.scatter(r["step_ms"], r[key], color=col, s=25)
-            ax.annotate(label(r["kind"], r["overrides"]).replace("mpc ", ""), (r["step_ms"], r[key]), fontsize=6,
+            ax.annotate(r["label"].replace("mpc ", ""), (r["step_ms"], r[key]), fontsize=6,
                         xytext=(3, 2), textcoords="offset points")
         ax.set_xlabel("controller CPU time per step [ms]")
         ax.set_ylabel(unit)
@@ -159,39 +188,91 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _job(args):
+    bag, kind, ov, plant, duration, warmup, world, seed = args
+    from usv_motion_player.base_motion import load_base_motion
+
+    track = _TRACKS.get(str(bag)) or _TRACKS.setdefault(str(bag), load_base_motion(bag))
+    return run_point(track, bag, kind, duration, warmup, world, seed, plant, **ov)
+
+
+_TRACKS: dict = {}
+
+
 def main(argv=None) -> int:
+    import run_experiment as rexp
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bag", type=Path, default=ROOT / "bags" / "open_sea_ss3")
+    src = ap.add_mutually_exclusive_group()
+    src.add_argument("--scenario", choices=sorted(rexp.BAG_SCENARIO), default=None,
+                     help="a bundled sea state (default open_sea); --seeds > 1 needs one")
+    src.add_argument("--bag", type=Path, default=None, help="a bag of your own (one seed)")
+    ap.add_argument("--world", default="ideal", help="a world of config/worlds/ or a world file (default ideal)")
+    ap.add_argument("--seeds", type=int, default=1, help="the bundled bag and make_bags seeds 2..N (default 1)")
+    ap.add_argument("--jobs", type=int, default=1, help="points run at once (processes; default 1)")
     ap.add_argument("--duration", type=float, default=40.0,
                     help="sim seconds per point (the AR model's 20 s window needs to fill: 15 s misled)")
     ap.add_argument("--warmup", type=float, default=10.0, help="sim seconds left out of the errors")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "sweep")
     ap.add_argument("--quick", action="store_true", help="six points only")
     a = ap.parse_args(argv)
-    if not a.duration > a.warmup >= 0:
-        print(f"sweep: need --duration > --warmup >= 0, got {a.duration}, {a.warmup}", file=sys.stderr)
+    if not a.duration > a.warmup >= 0 or a.seeds < 1 or a.jobs < 1:
+        print(f"sweep: need --duration > --warmup >= 0, --seeds >= 1 and --jobs >= 1, got {a.duration}, "
+              f"{a.warmup}, {a.seeds}, {a.jobs}", file=sys.stderr)
         return 2
+    if a.bag is not None and a.seeds > 1:
+        print("sweep: --seeds realises a bundled sea state again; it does not apply to --bag", file=sys.stderr)
+        return 2
+    from experiment.world import WorldError, load_world
     from usv_motion_player.bag_io import BagError
     from usv_motion_player.base_motion import load_base_motion
 
     try:
-        track = load_base_motion(a.bag)
+        load_world(a.world)
+        if a.bag is not None:
+            bags = [(1, a.bag)]
+        else:
+            bags = rexp.seed_bags(a.scenario or "open_sea", a.seeds, a.duration, a.out)
+        for _, bag in bags:
+            _TRACKS[str(bag)] = load_base_motion(bag)
+    except WorldError as e:
+        print(f"sweep: {e}", file=sys.stderr)
+        return 2
     except BagError as e:
         print(f"sweep: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        print(f"sweep: cannot write the seed bags under --out {a.out} ({e.strerror}); give a writable directory",
+              file=sys.stderr)
+        return 2
+    jobs = [(bag, kind, ov, plant, a.duration, a.warmup, a.world, seed)
+            for kind, ov, plant in grid(a.quick, a.world) for seed, bag in bags]
     rows = []
-    for kind, ov in grid(a.quick):
-        r = run_point(track, a.bag, kind, a.duration, a.warmup, **ov)
+    if a.jobs == 1:
+        results = map(_job, jobs)
+    else:
+        import multiprocessing
+
+        pool = multiprocessing.get_context("fork").Pool(a.jobs)
+        results = pool.imap(_job, jobs)
+    for r in results:
         rows.append(r)
-        print(f"{label(kind, ov):40s} pos {r['pos_cm']:.3f} cm  att {r['att_deg']:.3f} deg  "
-              f"step {r['step_ms']:.2f} ms  ({r['cpu_s']:.0f} s CPU)", flush=True)
+        print(f"{label(r['kind'], r['overrides'], r['plant']):52s} seed {r['seed']}  pos {r['pos_cm']:.3f} cm  "
+              f"att {r['att_deg']:.3f} deg  step {r['step_ms']:.2f} ms  ({r['cpu_s']:.0f} s CPU)", flush=True)
+    if a.jobs > 1:
+        pool.close()
+        pool.join()
+    agg = aggregate(rows)
+    name = a.bag.name if a.bag is not None else bags[0][1].name
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "sweep.md").write_text(markdown(rows, a.bag.name, a.duration, a.warmup))
-    (a.out / "sweep.json").write_text(json.dumps(rows, indent=1))
-    plot(rows, a.out / "sweep.png")
-    best = best_realisable(rows)
+    (a.out / "sweep.md").write_text(markdown(agg, name, a.world, len(bags), a.duration, a.warmup))
+    (a.out / "sweep.json").write_text(json.dumps({"world": a.world, "bag": name, "seeds": len(bags),
+                                                  "points": [{k: v for k, v in r.items() if k != "runs"}
+                                                             for r in agg], "runs": rows}, indent=1))
+    plot(agg, a.out / "sweep.png")
+    best = best_realisable(agg)
     if best is not None:
-        print(f"lowest score of the MPC points: {label(best['kind'], best['overrides'])}")
+        print(f"lowest score of the MPC points: {best['label']}")
     print(f"outputs: {a.out}/sweep.md, sweep.json, sweep.png")
     return 0
 

@@ -60,6 +60,12 @@ nodes:
     friction_coulomb: [0.08, 0.08, 0.08, 0.08, 0.02, 0.02, 0.02]
     friction_static: [0.104, 0.104, 0.104, 0.104, 0.026, 0.026, 0.026]
     friction_viscous: [0.05, 0.05, 0.05, 0.05, 0.01, 0.01, 0.01]
+  mpc_node: &told_delay
+    # The controllers are told the same command latency and plan for the instant their command acts (delay
+    # compensation; bench/sweep.py --world realistic measures it off).
+    command_delay_s: 0.002
+  ik_node: *told_delay
+  dls_node: *told_delay
   observer_node:
     # The command latency a user measures on the arm (a step test) or takes from the path's description: the
     # observer places each command switch there and refines it online within +-4 ms (jitter, the 1 ms cycle).

@@ -96,6 +96,14 @@ PARAMS: dict[str, Param] = {
     "T_m_prior_std": Param(0.025, "Confidence gate: how far a joint's T_m may be from the nominal [s]; the "
                            "observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest",
                            positive),
+    "command_delay_s": Param(0.0, "Delay compensation: latency from a command's stamp to the drive acting on it "
+                             "[s]; the law plans for that instant (arm carried over it with the lag model, base "
+                             "and reference predicted to it); 0 = none. The observer's diagnostics estimate it",
+                             non_negative),
+    "joint_limit_margin": Param(0.05, "Joint-limit damper: distance kept from each position limit [rad]",
+                                non_negative),
+    "joint_limit_time_s": Param(0.25, "Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) "
+                                "/ this, for every law [s]; 0 = off (only the drive's own limit)", non_negative),
     "T_m_previous_tick": Param(True, "Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the "
                                "controller never waits for the observer (T_m drifts over seconds); false: waits "
                                "for tick k's own T_m"),
@@ -211,6 +219,8 @@ def config_from_params(v: dict) -> ControllerConfig:
         base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
         T_m_nominal=tuple(v["T_m_nominal"]), T_m_min=v["T_m_min"], T_m_max=v["T_m_max"],
         T_m_previous_tick=bool(v["T_m_previous_tick"]), T_m_prior_std=v["T_m_prior_std"],
+        command_delay_s=v["command_delay_s"], joint_limit_margin=v["joint_limit_margin"],
+        joint_limit_time_s=v["joint_limit_time_s"],
         posture_q=tuple(v["posture_q"]), posture_gain=v["posture_gain"],
         ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
 

@@ -17,13 +17,14 @@ the MPCs), calls the law, and finally clamps the command into ±u_max and u_prev
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gen3_sim.model import Q_HOME
 
-from .mpc import MPC, MPCParams, fallback_command
+from .mpc import MPC, MPCParams, fallback_command, lag_response
 from .predictor import OraclePredictor, PredictorParams, make_predictor
 from .reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
                         reference_in_base, so3_log)
@@ -51,6 +52,18 @@ class ControllerConfig:
     # with std T_m_prior_std (how far a joint's T_m may be from the nominal one): weight on the estimate
     # w = p²/(p² + σ²). A poor estimate (σ large) leaves the nominal T_m, so it cannot make the MPC much worse.
     T_m_prior_std: float = 0.025
+    # Delay compensation (a Smith predictor in MPC form): the latency from a command's stamp to the instant the
+    # drive acts on it. Every law then plans for that instant: the arm is carried forward over it with the lag
+    # model under the command still in force (u_prev), the base and the reference are predicted to it, and the
+    # MPC's horizon starts there. 0: the command is taken to act at its stamp. The base's own latency needs no
+    # parameter: the predictor always predicts from its newest sample's stamp.
+    command_delay_s: float = 0.0
+    # Joint-limit damper of every law: the command of a joint within reach of a position limit is bounded by
+    # (limit ∓ margin − q)/joint_limit_time_s, so the joint slows down towards the limit and the MPC plans the task
+    # around the held joint (the drive's own soft limit would clamp the command behind the law's back).
+    # joint_limit_time_s 0 disables it.
+    joint_limit_margin: float = 0.05
+    joint_limit_time_s: float = 0.25
     # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
     # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
     # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.
@@ -72,6 +85,11 @@ class ControllerConfig:
             raise ValueError(f"posture_gain must be >= 0 (1/s), got {self.posture_gain}")
         if not (math.isfinite(self.T_m_prior_std) and self.T_m_prior_std > 0):
             raise ValueError(f"T_m_prior_std must be > 0 (s), got {self.T_m_prior_std}")
+        if not (math.isfinite(self.command_delay_s) and 0 <= self.command_delay_s <= 10 * self.mpc.t_c):
+            raise ValueError(f"command_delay_s must be in [0, 10 t_c] (s), got {self.command_delay_s}")
+        if not (math.isfinite(self.joint_limit_margin) and self.joint_limit_margin >= 0
+                and math.isfinite(self.joint_limit_time_s) and self.joint_limit_time_s >= 0):
+            raise ValueError("joint_limit_margin (rad) and joint_limit_time_s (s) must be >= 0")
         if not 0 < self.T_m_min < self.T_m_max:
             raise ValueError(f"need 0 < T_m_min < T_m_max, got {self.T_m_min}, {self.T_m_max}")
 
@@ -102,14 +120,16 @@ class PreparedStep:
     """What Controller.prepare computed for one tick (the input of Controller.finish)."""
 
     t: float
-    q: np.ndarray
+    q: np.ndarray                         # the joint state of the tick (measured)
     qd: np.ndarray
     info: dict
     rejected: bool = False
-    p0: np.ndarray | None = None          # end effector in base_link
+    qd_act: np.ndarray | None = None      # joint velocity predicted to the instant the command acts
+    p0: np.ndarray | None = None          # end effector in base_link, at that instant
     R0: np.ndarray | None = None
     J: np.ndarray | None = None           # 6x7, base_link axes
     u_posture: np.ndarray | None = None   # the null-space posture velocity (None: no posture task)
+    u_bounds: tuple | None = None         # (lo, hi) command bounds from the joint limits (None: ±u_max only)
     view: BaseView | None = None          # the base and the reference at t (prepare_base's)
     X_d: np.ndarray | None = None         # (N_p, 12) the MPC's reference over the horizon
 
@@ -129,6 +149,7 @@ class Controller:
         self.u_max = np.asarray(cfg.mpc.u_max, dtype=float)
         self.du_max = np.asarray(cfg.mpc.du_max, dtype=float)
         self.T_m_nominal = np.asarray(cfg.T_m_nominal, dtype=float)
+        self.delay = float(cfg.command_delay_s)
         self.reference = WorldReference(cfg.reference)
         if cfg.kind == "oracle":
             if oracle_track is None:
@@ -155,6 +176,9 @@ class Controller:
         # Joint_1 turns the whole arm about base z; its sign from the model (its axis points down in base_link).
         self._j1_sign = float(np.sign(self.model.jacobian(self.posture_q)[5, 0]) or 1.0)
         self.u_prev = np.zeros(self.n)
+        # The commands sent, newest last, as many as can still be on their way to the drive (delay compensation).
+        self._sent = deque([np.zeros(self.n)] * (int(math.ceil(self.delay / self.t_c - 1e-9)) + 1),
+                           maxlen=int(math.ceil(self.delay / self.t_c - 1e-9)) + 1)
         self.steps = 0
         self.rejected_inputs = 0      # steps refused for non-finite q / qd
         self.T_m_fallbacks = 0        # steps that used nominal T_m although the law wants the observer's
@@ -181,9 +205,14 @@ class Controller:
     def has_base(self) -> bool:
         return self.kind == "oracle" or self.predictor.n_samples > 0
 
+    def _emit(self, u: np.ndarray):
+        self.u_prev = u
+        self._sent.append(u)
+
     def reset(self):
         """Forget the previous command (after a halt the arm is at rest)."""
         self.u_prev = np.zeros(self.n)
+        self._sent.extend([np.zeros(self.n)] * self._sent.maxlen)
         if self.mpc is not None:
             self.mpc.reset()
 
@@ -195,7 +224,7 @@ class Controller:
 
     def _decelerate(self, status: str, info: dict, p_ref, R_ref) -> ControlOutput:
         u = fallback_command(self.u_prev, np.zeros(self.n), self.u_max, self.du_max)
-        self.u_prev = u
+        self._emit(u)
         info.setdefault("solve_time_ms", 0.0)
         return ControlOutput(u, status, p_ref, R_ref, info)
 
@@ -212,11 +241,14 @@ class Controller:
         if not self.has_base():
             raise RuntimeError("Controller.step: no base sample yet (add_base_sample first)")
         view = BaseView(t, info)
-        now = self.predictor.current(t)
-        ref_now, view.ref_base = self._ref_in_base(np.array([t]), now)
+        t_act = t + self.delay  # the instant this tick's command acts (delay compensation)
+        ref_now, view.ref_base = self._ref_in_base(np.array([t_act]), self.predictor.current(t_act))
+        if self.delay > 0:  # the reference published for tick t (and scored at t) stays the one at t
+            now = self.predictor.current(t)
+            ref_now = self.reference.at(np.array([t]), usv_p=now.p, usv_v=now.v_world)
         view.p_ref_w, view.R_ref_w = ref_now.p[0], ref_now.R[0]
         if self.mpc is not None:
-            times = t + self._horizon
+            times = t_act + self._horizon
             pred = self.predictor.predict(t, times)
             _, view.horizon_ref = self._ref_in_base(times, pred)
         return view
@@ -234,9 +266,11 @@ class Controller:
             info = base_view.info if base_view is not None else self._base_info()
             return PreparedStep(t, q, qd, info, rejected=True)
         view = base_view if base_view is not None else self.prepare_base(t)
-        p0, R0, J = self.model.fk_jacobian(q)
-        prep = PreparedStep(t, q, qd, view.info, p0=p0, R0=R0, J=J, u_posture=self.posture_velocity(t, q),
-                            view=view)
+        q_act, qd_act = self.carry_over_delay(q, qd)
+        p0, R0, J = self.model.fk_jacobian(q_act)
+        prep = PreparedStep(t, q, qd, view.info, qd_act=qd_act, p0=p0, R0=R0, J=J,
+                            u_posture=self.posture_velocity(t + self.delay, q_act), view=view,
+                            u_bounds=self.joint_limit_bounds(q_act))
         if self.mpc is not None:
             prep.X_d = build_X_d(*view.horizon_ref, R0)
         return prep
@@ -246,7 +280,7 @@ class Controller:
         info = prep.info
         if prep.rejected:
             return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
-        J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd
+        J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd_act
         p_ref_w, R_ref_w = prep.view.p_ref_w, prep.view.R_ref_w
         if self.mpc is not None:
             tm, src = self._choose_T_m(T_m, T_m_std)
@@ -254,7 +288,7 @@ class Controller:
             w = self.T_m_gate_weight
             info["T_m_gate_weight_min"] = None if w is None else float(np.min(w))
             x0 = np.concatenate([p0, np.zeros(3)])
-            res = self.mpc.solve(J, x0, qd, tm, prep.X_d, self.u_prev, prep.u_posture)
+            res = self.mpc.solve(J, x0, qd, tm, prep.X_d, self.u_prev, prep.u_posture, prep.u_bounds)
             u, status = res.u, res.status
             info.update(solve_time_ms=1e3 * res.solve_time_s, total_time_ms=1e3 * res.total_time_s,
                         iterations=res.iterations, active_constraints=res.active_constraints,
@@ -265,6 +299,8 @@ class Controller:
             e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
             u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, prep.u_posture), dtype=float)
+            if prep.u_bounds is not None:
+                u = np.clip(u, *prep.u_bounds)
             status = "ok"
             info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
@@ -274,8 +310,40 @@ class Controller:
         if np.max(np.abs(u_safe - u)) > 1e-9:
             self.clamps += 1
         info["clamps"] = self.clamps
-        self.u_prev = u_safe
+        self._emit(u_safe)
         return ControlOutput(u_safe, status, p_ref_w, R_ref_w, info)
+
+    def carry_over_delay(self, q: np.ndarray, qd: np.ndarray):
+        """The joint state at t + command_delay_s: the lag model (nominal T_m) under the commands already sent
+        that act in that interval (the one sent j ticks ago acts from t - j·t_c + delay on)."""
+        if self.delay <= 0:
+            return q, qd
+        q, qd = q.copy(), qd.copy()
+        sent = list(self._sent)  # newest last: u of ticks k-1, k-2, ... reversed
+        t0 = 0.0                 # time since the tick, over the interval [0, delay)
+        for j in range(len(sent), 0, -1):
+            end = self.delay - (j - 1) * self.t_c  # when the one sent after it takes over
+            if end <= t0:
+                continue
+            dq, qd = lag_response(self.T_m_nominal, qd, sent[-j], end - t0)
+            q += dq
+            t0 = end
+        return q, qd
+
+    def joint_limit_bounds(self, q: np.ndarray) -> tuple | None:
+        """(lo, hi) command bounds of the joint-limit damper at q, inside ±u_max (None when it is off)."""
+        tau = self.config.joint_limit_time_s
+        if tau <= 0:
+            return None
+        m = self.config.joint_limit_margin
+        with np.errstate(invalid="ignore"):  # continuous joints: ±inf limits give ±inf, clipped below
+            hi = (self.model.upper - m - q) / tau
+            lo = (self.model.lower + m - q) / tau
+        hi = np.clip(hi, -self.u_max, self.u_max)
+        lo = np.clip(lo, -self.u_max, self.u_max)
+        if np.all(hi >= self.u_max) and np.all(lo <= -self.u_max):
+            return None
+        return np.minimum(lo, hi), hi  # beyond a limit (lo > hi): back towards it at most at hi
 
     def posture_velocity(self, t: float, q: np.ndarray) -> np.ndarray | None:
         """The secondary task's joint velocity at t (None when posture_gain is 0)."""

@@ -220,6 +220,7 @@ class MPC:
             blocks[i::n, i::n] = self._joint_blocks[i]
         self._Px_const = blocks[rows, cols]
         self._P_indptr = np.concatenate([[0], np.cumsum(np.arange(1, nz + 1))]).astype(np.int64)
+        self._reach = np.arange(1, Nc + 1)[:, None] * self.du_max[None, :]
         self._lo = np.concatenate([-np.tile(self.du_max, Nc), np.zeros(nz)])
         self._hi = np.concatenate([np.tile(self.du_max, Nc), np.zeros(nz)])
         self._solver: osqp.OSQP | None = None
@@ -237,9 +238,9 @@ class MPC:
         self.last_status = "none"
 
     # -- model -----------------------------------------------------------------------------------
-    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None):
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None, u_bounds=None):
         """Condensed QP (cost/2 form): P (nz, nz) dense symmetric, q (nz,), l (2nz,), u (2nz,); variable c*n + i."""
-        Px, g, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, self._pref(u_pref))
+        Px, g, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, self._pref(u_pref), u_bounds)
         nz = self._prob.nz
         P = np.zeros((nz, nz))
         P[self._triu_rows, self._triu_cols] = Px
@@ -248,7 +249,7 @@ class MPC:
     def _pref(self, u_pref):
         return np.zeros(self.n) if u_pref is None else np.asarray(u_pref, dtype=float).reshape(-1)
 
-    def _build(self, J, x0, qd0, T_m, X_d, u_prev, u_pref):
+    def _build(self, J, x0, qd0, T_m, X_d, u_prev, u_pref, u_bounds=None):
         """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u.
 
         Closed forms per joint (a = exp(-t_c/T_m), k = 1..N_p periods ahead), from integrating eq. (3):
@@ -285,16 +286,24 @@ class MPC:
         g = g + self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :]
         lo = self._lo.copy()
         hi = self._hi.copy()
-        lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
-        hi[self._prob.nz:].reshape(Nc, n)[:] = self.u_max - u_prev
+        if u_bounds is None:
+            lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
+            hi[self._prob.nz:].reshape(Nc, n)[:] = self.u_max - u_prev
+        else:  # tighter command bounds (joint limits), never tighter than what Δu can reach by period c
+            reach = self._reach  # (Nc, n): (c+1) du_max
+            u_lo, u_hi = u_bounds
+            lo[self._prob.nz:].reshape(Nc, n)[:] = np.minimum(np.maximum(u_lo, -self.u_max), u_prev + reach) - u_prev
+            hi[self._prob.nz:].reshape(Nc, n)[:] = np.maximum(np.minimum(u_hi, self.u_max), u_prev - reach) - u_prev
         return Px, g.reshape(-1), lo, hi
 
     # -- solve -----------------------------------------------------------------------------------
-    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None) -> MPCResult:
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None, u_bounds=None) -> MPCResult:
         """One control period: the command u(0) and the plan. Never raises on bad values (→ fallback).
 
         ``u_pref`` (7,): the joint velocity the R_u term pulls u towards (default 0). The facade passes a
         null-space posture velocity, so the arm's self-motion is steered instead of merely damped.
+        ``u_bounds`` (lo, hi), each (7,): command bounds inside ±u_max over the control horizon (the facade's
+        joint-limit damper); where the Δu bound cannot reach them by period c, the reachable command is the bound.
         """
         t0 = time.perf_counter()
         n, Nc = self.n, self.N_c
@@ -321,7 +330,11 @@ class MPC:
         u_pref = self._pref(u_pref)
         if u_pref.shape != (n,) or not np.all(np.isfinite(u_pref)):
             u_pref = np.zeros(n)
-        Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, u_pref)
+        if u_bounds is not None:
+            u_bounds = tuple(np.asarray(b, dtype=float).reshape(-1) for b in u_bounds)
+            if len(u_bounds) != 2 or any(b.shape != (n,) or not np.all(np.isfinite(b)) for b in u_bounds):
+                u_bounds = None
+        Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, u_pref, u_bounds)
         try:
             if self._solver is None:
                 solver = osqp.OSQP()
@@ -501,6 +514,16 @@ class NaiveMPC:
                          solve_time_s=res.info.run_time, u_sequence=seq, total_time_s=time.perf_counter() - t0)
 
 
+def lag_response(T_m, qd0, u, duration: float):
+    """The joints' first-order lag (eq. 3) under a command u held for ``duration``, from velocity qd0: the
+    exact integral, (Δq, q̇ at the end). The one formula the MPC's prediction matrices, the controller's delay
+    compensation and LagJointPlant share."""
+    T_m = np.asarray(T_m, dtype=float)
+    a = np.exp(-float(duration) / T_m)
+    b = T_m * (1.0 - a)
+    return b * qd0 + (duration - b) * u, a * qd0 + (1.0 - a) * u
+
+
 class LagJointPlant:
     """Joints as exact first-order lags (paper eq. 1) under a zero-order-hold command, with given kinematics.
 
@@ -517,11 +540,9 @@ class LagJointPlant:
 
     def step(self, u, duration: float) -> None:
         """Hold u for ``duration`` (a multiple of dt), integrating exactly per step."""
-        a = np.exp(-self.dt / self.T_m)
-        b = self.T_m * (1 - a)
         for _ in range(int(round(duration / self.dt))):
-            self.q += b * self.qd + (self.dt - b) * u
-            self.qd = a * self.qd + (1 - a) * u
+            dq, self.qd = lag_response(self.T_m, self.qd, u, self.dt)
+            self.q += dq
 
     def state(self):
         p, R, J = self.fk_jacobian(self.q)

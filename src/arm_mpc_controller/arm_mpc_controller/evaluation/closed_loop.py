@@ -37,12 +37,14 @@ class ClosedLoopResult:
     ticks: int
     statuses: dict = field(default_factory=dict)
     prediction_nrmse: float | None = None
+    mean_tilt_error_deg: float = float("nan")   # the plate normal's angle from the reference's (roll and pitch)
 
 
 def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
                     sim_kwargs: dict | None = None, observer_params=None, model=None,
                     trace: list | None = None, command_path=None, encoders=None,
-                    samples: list | None = None, true_tm_period_s: float = 0.05) -> ClosedLoopResult:
+                    samples: list | None = None, true_tm_period_s: float = 0.05,
+                    base_samples=None) -> ClosedLoopResult:
     """Run ``config`` (a ControllerConfig) on ``track`` (a BaseMotionTrack) for ``duration_s`` sim seconds.
 
     sim_kwargs: keyword arguments of ArmOnMovingBase (q0, dt, T_m, T_i, armature, ...; base offset defaults to
@@ -53,6 +55,9 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     None: the command acts at its tick. encoders: a gen3_sim.sensors.JointEncoders that makes the measured joint
     states (quantisation, differenced velocity, noise); None: the arm's own measure().
     true_tm_period_s: how often mpc_true_tm's true T_m is refreshed (the sim node's true_time_constants_period_s).
+    base_samples: what the controller is given as base motion (arrays t [sim time], p, quat, v_body, w_body,
+    a_body: an estimator's output, experiment.world_loop.BaseSamples); None: the bag's truth, as the player relays
+    it. The arm, the oracle and the errors always use the truth.
     samples: a list that gets every joint state as (t, measured q, measured q̇, command stamped t_k) and, at each
     tick, ("T", t_k, true T_m): what an observer sees and what it is scored against (bench/observer_tm.py).
     """
@@ -85,7 +90,8 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     if abs(n_sub * dt - t_c) > 1e-9:
         raise ValueError(f"t_c ({t_c}) must be a multiple of the physics step ({dt})")
     n_ticks = int(round(duration_s / t_c))
-    stamps = track.t - start_offset_s          # sim time of each bag sample
+    fed = base_samples if base_samples is not None else track
+    stamps = fed.t - start_offset_s if base_samples is None else np.asarray(fed.t)  # sim time of each sample
     i_next = int(np.searchsorted(stamps, -1e-12))  # first sample at or after sim time 0
 
     def base_at(t):
@@ -105,14 +111,13 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         obs.update(0.0, v0, q0)   # the joint state stamped 0 (no command yet: the drive rests)
     if samples is not None:
         samples.append((0.0, q0, v0, u.copy()))
-    pos_err, att_err, cpu, tm_err = [], [], [], []
+    pos_err, att_err, tilt_err, cpu, tm_err = [], [], [], [], []
     statuses: dict[str, int] = {}
     for k in range(n_ticks):
         t_k = k * t_c
         while i_next < stamps.size and stamps[i_next] <= t_k + 1e-9:
             j = i_next
-            ctl.add_base_sample(stamps[j], track.p[j], track.quat[j], track.v_body[j], track.w_body[j],
-                                track.a_body[j])
+            ctl.add_base_sample(stamps[j], fed.p[j], fed.quat[j], fed.v_body[j], fed.w_body[j], fed.a_body[j])
             i_next += 1
         q, qd = (q0, v0) if k == 0 else (q_s, v_s)
         if obs is not None:
@@ -127,11 +132,18 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         # as the node: tick k uses the T_m stamped t_{k-1} (config.T_m_previous_tick), tick 0 its own
         T_m = T_m_prev if (config.T_m_previous_tick and k > 0) else T_m_now
         T_m_prev = T_m_now
-        c0 = time.process_time()
-        out = ctl.step(t_k, q, qd, *T_m)
-        cpu.append(time.process_time() - c0)
-        statuses[out.status] = statuses.get(out.status, 0) + 1
-        if t_k >= warmup_s - 1e-9 or trace is not None:
+        if not ctl.has_base():  # as the node halts before the first base sample (an estimator's comes later)
+            if t_k >= warmup_s - 1e-9:
+                raise ValueError(f"closed loop: no base sample by the end of the warm-up ({warmup_s} s)")
+            statuses["no_base_motion"] = statuses.get("no_base_motion", 0) + 1
+            out = None
+            u = np.zeros(arm.n)
+        else:
+            c0 = time.process_time()
+            out = ctl.step(t_k, q, qd, *T_m)
+            cpu.append(time.process_time() - c0)
+            statuses[out.status] = statuses.get(out.status, 0) + 1
+        if out is not None and (t_k >= warmup_s - 1e-9 or trace is not None):
             p_w, R_w = arm.ee_pose_world(base_at(t_k))
             e_p, e_r = pose_errors(p_w, R_w, out.p_ref_world, out.R_ref_world)
             if trace is not None:
@@ -139,13 +151,14 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         if t_k >= warmup_s - 1e-9:
             pos_err.append(e_p)
             att_err.append(e_r)
+            tilt_err.append(np.arccos(np.clip(R_w[:, 2] @ out.R_ref_world[:, 2], -1.0, 1.0)))
             if obs is not None or samples is not None:
                 T_true = arm.true_time_constants()
                 if obs is not None:
                     tm_err.append(np.abs(obs.T_m - T_true) / T_true)
                 if samples is not None:
                     samples.append(("T", t_k, T_true))
-        u = out.u
+        u = out.u if out is not None else u
         t_k_ns = int(round(t_k * 1e9))
         if command_path is not None:
             command_path.submit(t_k_ns, u)
@@ -176,4 +189,5 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         max_position_error_cm=float(100 * pe.max()), max_attitude_error_deg=float(ae.max()),
         step_cpu_ms_mean=float(cpu_ms.mean()), step_cpu_ms_p99=float(np.percentile(cpu_ms, 99)),
         time_constant_error_pct=tm, ticks=int(pe.size), statuses=statuses,
-        prediction_nrmse=None if nrmse is None or not np.isfinite(nrmse) else float(nrmse))
+        prediction_nrmse=None if nrmse is None or not np.isfinite(nrmse) else float(nrmse),
+        mean_tilt_error_deg=float(np.degrees(np.mean(tilt_err))))

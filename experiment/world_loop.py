@@ -1,0 +1,206 @@
+"""A world's closed loop without ROS: what the nodes put between the truth and the controller, from their own tables.
+
+``arm_mpc_controller.evaluation.closed_loop.run_closed_loop`` runs the cores the nodes wrap with the nodes'
+lockstep timing. This module gives it a world (config/worlds/<name>.yaml) as run_experiment.py gives it to the
+nodes: every node's parameters are its table's defaults, then config/<package>.yaml, then the world, then the
+run's seed (noise_seed and plant_seed + seed, as run_experiment.py sets them), and from them
+
+* the plant (payload, inertia errors, friction: gen3_sim.dynamics.plant_errors_from_params, as sim_node),
+* the command path (delay, jitter: gen3_sim.command_path.CommandPath, as sim_node),
+* the joint encoders (gen3_sim.sensors.JointEncoders, as sim_node),
+* the base motion the controller is given: in a world with the estimator, the hull IMU and RTK GNSS of
+  gen3_sim.sensors measured on the bag's truth and fused by usv_motion_player.estimator in stamp order, as sim_node
+  and usv_state_estimator do it (a fix stamped at or before an IMU sample is used before it); each estimate carries
+  its IMU sample's stamp. Without the estimator: the bag's truth, as the player relays it.
+
+The estimated base motion does not depend on the arm, so it is computed once per (bag, world, seed) and reused by
+every controller of a sweep (``world_inputs``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _yaml(name: str, node: str) -> dict:
+    import yaml
+
+    return yaml.safe_load((ROOT / "config" / name).read_text())[node]["ros__parameters"]
+
+
+def _defaults(table: dict) -> dict:
+    return {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in table.items()}
+
+
+def sim_values(world, seed: int = 1) -> dict:
+    """sim_node's parameters in this world for the run of this seed (run_experiment.py's node_params)."""
+    from gen3_sim.sim_node import PARAMS
+
+    v = {**_defaults(PARAMS), **_yaml("gen3_sim.yaml", "sim_node"), **world.params("sim_node")}
+    w = world.params("sim_node")
+    v["noise_seed"] = int(w.get("noise_seed", 0)) + seed
+    v["plant_seed"] = int(w.get("plant_seed", 0)) + seed
+    return v
+
+
+def controller_values(world, kind: str, node: str = "mpc_node", **overrides) -> dict:
+    """A controller node's parameters in this world (its table, config/arm_mpc_controller.yaml, the world)."""
+    from arm_mpc_controller.controller_node import spec_for
+
+    v = {**_defaults(spec_for(node)), **_yaml("arm_mpc_controller.yaml", node), **world.params(node)}
+    v.update(controller=kind, **overrides)
+    return v
+
+
+def observer_params(world, **overrides):
+    """ObserverParams of observer_node in this world."""
+    from dataclasses import replace
+
+    from uncertainty_observer.observer_node import PARAMS, observer_params as from_values
+
+    v = {**_defaults(PARAMS), **_yaml("uncertainty_observer.yaml", "observer_node"), **world.params("observer_node")}
+    return replace(from_values(v), **overrides)
+
+
+@dataclass
+class BaseSamples:
+    """Base motion as the controller receives it: stamps in sim time [s], usv pose in world, body twist/accel."""
+
+    t: np.ndarray
+    p: np.ndarray
+    quat: np.ndarray     # xyzw
+    v_body: np.ndarray
+    w_body: np.ndarray
+    a_body: np.ndarray
+
+    @classmethod
+    def of_track(cls, track, start_offset_s: float = 0.0) -> "BaseSamples":
+        """The truth as the player relays it (re-stamped to sim time)."""
+        return cls(track.t - start_offset_s, track.p, track.quat, track.v_body, track.w_body, track.a_body)
+
+
+def truth_at(track, t: float):
+    from arm_mpc_controller.reference import quat_to_matrix
+    from gen3_sim.dynamics import BaseState
+
+    s = track.sample(t)
+    return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
+                     a_body=s["a_body"], dw_body=s["dw_body"])
+
+
+def hull_sensors(sim: dict, gnss_dropouts=()):
+    """The hull IMU and RTK receiver of sim_node's parameters (None for one that is disabled)."""
+    from gen3_sim.sim_node import SimNode
+
+    s = dict(sim)
+    if gnss_dropouts:
+        s["gnss_dropouts_s"] = [x for d in gnss_dropouts for x in d]
+    sensors = SimNode._make_hull_sensors(s)
+    return sensors.get("imu"), sensors.get("gnss")
+
+
+def estimated_base(track, world, seed: int = 1, duration_s: float | None = None, *, initial_rpy=None,
+                   gnss_enabled: bool | None = None, gnss_dropouts=()) -> tuple[BaseSamples, dict]:
+    """The estimator's output on the world's hull sensors measuring the bag's truth (sim time = bag time).
+
+    Returns the samples and the estimator's counters. gnss_enabled False: the IMU alone; gnss_dropouts:
+    outages (start, end) [s] added to the world's."""
+    import pinocchio as pin
+
+    from usv_motion_player.estimator import UsvStateEstimator
+    from usv_motion_player.estimator_node import PARAMS as EST, estimator_params
+
+    sim = sim_values(world, seed)
+    imu, gnss = hull_sensors(sim, gnss_dropouts)
+    if imu is None:
+        raise ValueError(f"world '{world.name}': the estimator needs the simulated hull IMU (sim_node imu_enabled)")
+    if gnss_enabled is False:
+        gnss = None
+    est = UsvStateEstimator(estimator_params({**_defaults(EST), **world.params("usv_state_estimator")}),
+                            initial_rpy=initial_rpy)
+    end_ns = int((duration_s if duration_s is not None else track.duration - 0.5) * 1e9)
+    cols = {k: [] for k in ("t", "p", "quat", "v_body", "w_body", "a_body")}
+    while True:
+        r_imu = imu.next_release_ns()
+        r_gnss = gnss.next_release_ns() if gnss is not None else None
+        if r_gnss is not None and r_gnss <= r_imu:  # a fix stamped <= the IMU sample is used before it
+            s = gnss.sample(truth_at(track, gnss.next_measured_ns() * 1e-9))
+            est.gnss(s.stamp_ns, s.position if s.fix else None, s.sigma)
+            continue
+        if r_imu > end_ns:
+            break
+        s = imu.sample(truth_at(track, imu.next_measured_ns() * 1e-9))
+        o = est.imu(s.stamp_ns, s.gyro, s.accel)
+        q = pin.Quaternion(o.R)
+        for k, v in (("t", o.stamp_ns * 1e-9), ("p", o.p), ("quat", (q.x, q.y, q.z, q.w)), ("v_body", o.v_body),
+                     ("w_body", o.w_body), ("a_body", o.a_body)):
+            cols[k].append(v)
+    arr = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    return BaseSamples(**arr), dict(est.stats)
+
+
+@dataclass
+class WorldInputs:
+    """What run_closed_loop needs for one (bag, world, seed), apart from the controller's config."""
+
+    world: object
+    seed: int
+    sim: dict                 # sim_node's parameters
+    base: BaseSamples         # what the controller is given
+    sim_kwargs: dict
+
+    def command_path(self):
+        from gen3_sim.command_path import CommandPath
+
+        s = self.sim
+        return CommandPath(s["command_delay_s"], s["command_jitter_s"], s["command_hold_period_s"],
+                           s["command_hold_phase_s"], step_ns=int(round(s["physics_dt"] * 1e9)),
+                           seed=s["plant_seed"])
+
+    def encoders(self):
+        from gen3_sim.sensors import EncoderSpec, JointEncoders
+
+        s = self.sim
+        return JointEncoders(EncoderSpec(position_resolution=s["encoder_resolution_rad"],
+                                         velocity_source=s["encoder_velocity_source"],
+                                         position_noise_std=s["noise_position_std"],
+                                         velocity_noise_std=s["noise_velocity_std"]),
+                             n=7, period_s=s["joint_state_period"], seed=s["noise_seed"])
+
+
+def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -> WorldInputs:
+    from gen3_sim.dynamics import plant_errors_from_params
+    from gen3_sim.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS
+
+    sim = sim_values(world, seed)
+    if world.estimator:
+        base, _ = estimated_base(track, world, seed, duration_s)
+    else:
+        base = BaseSamples.of_track(track)
+    kortex = sim["limits_profile"] == "kortex_driver"
+    kw = {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": sim["T_m"],
+          "T_i": sim["servo_T_i"], "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
+          "gravity_compensation": sim["gravity_compensation"], "base_offset_xyz": tuple(sim["base_offset_xyz"]),
+          "base_offset_rpy": tuple(sim["base_offset_rpy"]), "plant": plant_errors_from_params(sim),
+          "velocity_limits": KORTEX_DRIVER_VELOCITY_LIMITS if kortex else None,
+          "acceleration_limits": KORTEX_DRIVER_ACCELERATION_LIMITS if kortex else None}
+    return WorldInputs(world, seed, sim, base, kw)
+
+
+def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s: float, *, bag_path=None,
+              observer_overrides: dict | None = None, trace=None, **overrides):
+    """One controller in this world on this bag: run_closed_loop with the nodes' parameters (and overrides)."""
+    from arm_mpc_controller.controller_node import config_from_params
+    from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+
+    extra = {"oracle_bag_path": str(bag_path)} if kind == "oracle" and bag_path else {}
+    cfg = config_from_params(controller_values(inputs.world, kind, **overrides, **extra))
+    obs = observer_params(inputs.world, **(observer_overrides or {}))
+    return run_closed_loop(track, cfg, duration_s, warmup_s, sim_kwargs=inputs.sim_kwargs, observer_params=obs,
+                           command_path=inputs.command_path(), encoders=inputs.encoders(),
+                           base_samples=inputs.base, trace=trace,
+                           true_tm_period_s=inputs.sim["true_time_constants_period_s"])
