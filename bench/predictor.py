@@ -11,8 +11,12 @@ control tick t_k (t_c = 0.01 s) one prediction for t_k + h. The truth is the bag
   (surge, yaw) does not dominate; the same for the predicted velocities (world ṗ; body rates ω), which enter the
   MPC's X_d as the reference's velocity over the horizon.
 
+With --world realistic the predictors are fed what usv_state_estimator makes of the world's hull IMU and RTK GNSS
+(experiment.world_loop.estimated_base: its noise, its corrections and its stamps), and still scored against the
+bag's truth: the NRMSE then includes the estimate's own error.
+
 Usage: .venv/bin/python bench/predictor.py [--bags bags/open_sea_ss3 ...] [--no-nbp] [--duration 120]
-       [--horizons 0.05 0.1 0.2 0.5] [--json] [--plot out.png] [--set order=12 --set window_s=30]
+       [--horizons 0.05 0.1 0.2 0.5] [--world realistic] [--json] [--plot out.png] [--set order=12 --set window_s=30]
 """
 from __future__ import annotations
 
@@ -27,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
@@ -53,8 +58,12 @@ def import_nbp(tmp: Path) -> Path:
 
 
 def evaluate(track, params: PredictorParams, horizons, t_c: float, duration: float, warmup: float,
-             stride: int = 1) -> dict:
-    """Per predictor kind: errors at each horizon, fed as the controller feeds them. Returns a nested dict."""
+             stride: int = 1, fed=None) -> dict:
+    """Per predictor kind: errors at each horizon, fed as the controller feeds them. Returns a nested dict.
+
+    fed: the samples the predictors get (experiment.world_loop.BaseSamples: an estimator's output, stamped in
+    bag time); None: the bag's truth. The errors are always against the truth."""
+    fed = fed if fed is not None else track
     t_end = min(track.t[-1] - max(horizons), warmup + duration)
     ticks = np.arange(0.0, t_end, t_c)
     H = np.asarray(horizons, dtype=float)
@@ -67,9 +76,8 @@ def evaluate(track, params: PredictorParams, horizons, t_c: float, duration: flo
         cpu0 = time.process_time()
         n_pred = 0
         for k, tk in enumerate(ticks):
-            while i < track.t.size and track.t[i] <= tk + 1e-9:
-                pr.add_sample(track.t[i], track.p[i], track.quat[i], track.v_body[i], track.w_body[i],
-                              track.a_body[i])
+            while i < fed.t.size and fed.t[i] <= tk + 1e-9:
+                pr.add_sample(fed.t[i], fed.p[i], fed.quat[i], fed.v_body[i], fed.w_body[i], fed.a_body[i])
                 i += 1
             if tk < warmup or k % stride:
                 continue
@@ -181,6 +189,9 @@ def main(argv=None) -> int:
     ap.add_argument("--t-c", type=float, default=0.01, help="control period: one prediction per tick [s]")
     ap.add_argument("--stride", type=int, default=1, help="score every N-th tick (the predictor sees every tick)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="PredictorParams override")
+    ap.add_argument("--world", default="ideal",
+                    help="ideal: the predictors see the bag's truth; a world with the estimator (realistic): they "
+                         "see its output on the world's hull sensors (errors against the truth either way)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     ap.add_argument("--plot", type=Path, help="write a PNG of NRMSE against the horizon here")
     a = ap.parse_args(argv)
@@ -192,9 +203,15 @@ def main(argv=None) -> int:
     if a.duration <= 0 or a.warmup < 0 or a.t_c <= 0 or a.stride < 1 or min(a.horizons) <= 0:
         print("predictor: need --duration > 0, --warmup >= 0, --t-c > 0, --stride >= 1, horizons > 0", file=sys.stderr)
         return 2
+    from experiment.world import WorldError, load_world
     from usv_motion_player.bag_io import BagError
     from usv_motion_player.base_motion import load_base_motion
 
+    try:
+        world = load_world(a.world)
+    except WorldError as e:
+        print(f"predictor: {e}", file=sys.stderr)
+        return 2
     results = {}
     with tempfile.TemporaryDirectory(prefix="bench_predictor_") as tmp:
         bags = list(a.bags)
@@ -213,14 +230,21 @@ def main(argv=None) -> int:
                 print(f"predictor: {bag} is {track.duration:.1f} s long; need more than the warm-up "
                       f"({a.warmup} s) plus the horizon", file=sys.stderr)
                 return 2
-            results[Path(bag).name] = evaluate(track, params, a.horizons, a.t_c, a.duration, a.warmup, a.stride)
+            fed = None
+            if world.estimator:
+                from experiment.world_loop import estimated_base
+
+                fed, _ = estimated_base(track, world, 1, min(track.duration - 0.5, a.warmup + a.duration + 1.0))
+            results[Path(bag).name] = evaluate(track, params, a.horizons, a.t_c, a.duration, a.warmup, a.stride,
+                                               fed)
     if a.plot:
         plot(results, a.horizons, a.plot)
     if a.json:
         print(json.dumps({"horizons_s": a.horizons, "params": {f.name: getattr(params, f.name)
                                                                for f in fields(params)}, "results": results}, indent=1))
     else:
-        print(f"AR parameters: {params}")
+        print(f"world: {world.name} ({'the estimator on the hull sensors' if world.estimator else 'the truth'}); "
+              f"AR parameters: {params}")
         print(table(results, a.horizons))
         for bag, r in results.items():
             print(f"{bag}: CPU per tick (feed + predict) " + ", ".join(

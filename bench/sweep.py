@@ -68,7 +68,7 @@ def run_point(track, bag: Path, kind: str, duration: float, warmup: float, world
     r = world_loop.run_world(track, inp, kind, duration, warmup, bag_path=bag, **overrides)
     return {"kind": kind, "overrides": overrides, "plant": plant or {}, "seed": seed, "pos_cm": r.mean_position_error_cm,
             "att_deg": r.mean_attitude_error_deg, "tilt_deg": r.mean_tilt_error_deg,
-            "max_pos_cm": r.max_position_error_cm,
+            "max_pos_cm": r.max_position_error_cm, "sensing_floor": r.sensing_floor,
             "step_ms": r.step_cpu_ms_mean, "step_ms_p99": r.step_cpu_ms_p99, "T_m_err_pct": r.time_constant_error_pct,
             "prediction_nrmse": r.prediction_nrmse, "statuses": r.statuses, "cpu_s": time.process_time() - c0}
 
@@ -81,7 +81,7 @@ def grid(quick: bool, world: str = "ideal") -> list[tuple[str, dict, dict]]:
     if quick:
         return pts + [("mpc", {"N_p": 10, "N_c": 5}, {}), ("mpc", {"ar_order": 4}, {})]
     dls_gain = float(controller_values("dls", world)["dls_gain"])
-    pts += [("dls", {"dls_gain": g}, {}) for g in (dls_gain / 2, dls_gain * 2)]
+    pts += [("dls", {"dls_gain": g * dls_gain}, {}) for g in (0.5, 1.5, 2.0, 3.0, 4.0)]  # DLS tuned as well
     # Q_pos and Q_rot trade position against attitude (against the fixed R: their scale is the aggressiveness)
     for qp, qr in ((4000.0, 2000.0), (16000.0, 8000.0), (8000.0, 8000.0)):
         pts.append(("mpc", {"Q_pos": [qp] * 3, "Q_rot": [qr] * 3}, {}))
@@ -160,6 +160,11 @@ def markdown(agg: list[dict], bag: str, world: str, seeds: int, duration: float,
     best = best_realisable(agg)
     if best is not None:
         lines += ["", f"Lowest score of the realisable MPC points: **{best['label']}** ({best['score']:.2f})."]
+    floors = [r["sensing_floor"] for g in agg for r in g["runs"] if r.get("sensing_floor")]
+    if floors:
+        f = {k: sum(x[k] for x in floors) / len(floors) for k in ("position_cm", "attitude_deg", "tilt_deg")}
+        lines += ["", f"Sensing floor (a perfect arm on the estimated vessel pose, mean over the seeds): "
+                      f"{f['position_cm']:.3f} cm, {f['attitude_deg']:.3f} deg, tilt {f['tilt_deg']:.3f} deg."]
     return "\n".join(lines) + "\n"
 
 
@@ -215,6 +220,8 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=float, default=10.0, help="sim seconds left out of the errors")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "sweep")
     ap.add_argument("--quick", action="store_true", help="six points only")
+    ap.add_argument("--kinds", nargs="+", default=None, metavar="LAW",
+                    help="only the points of these laws (e.g. dls: tune the baseline alone)")
     a = ap.parse_args(argv)
     if not a.duration > a.warmup >= 0 or a.seeds < 1 or a.jobs < 1:
         print(f"sweep: need --duration > --warmup >= 0, --seeds >= 1 and --jobs >= 1, got {a.duration}, "
@@ -245,8 +252,12 @@ def main(argv=None) -> int:
         print(f"sweep: cannot write the seed bags under --out {a.out} ({e.strerror}); give a writable directory",
               file=sys.stderr)
         return 2
-    jobs = [(bag, kind, ov, plant, a.duration, a.warmup, a.world, seed)
-            for kind, ov, plant in grid(a.quick, a.world) for seed, bag in bags]
+    points = [p for p in grid(a.quick, a.world) if a.kinds is None or p[0] in a.kinds]
+    if not points:
+        print(f"sweep: no point of {a.kinds} in the grid", file=sys.stderr)
+        return 2
+    jobs = [(bag, kind, ov, plant, a.duration, a.warmup, a.world, seed) for kind, ov, plant in points
+            for seed, bag in bags]
     rows = []
     if a.jobs == 1:
         results = map(_job, jobs)
@@ -266,7 +277,15 @@ def main(argv=None) -> int:
     name = a.bag.name if a.bag is not None else bags[0][1].name
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "sweep.md").write_text(markdown(agg, name, a.world, len(bags), a.duration, a.warmup))
+    keys = sorted({k for kind, ov, _ in points if kind == "mpc" for k in ov})
+    chosen = dict(controller_values("mpc", a.world))
+    best = best_realisable(agg)
+    if best is not None:
+        chosen.update(best["overrides"])
     (a.out / "sweep.json").write_text(json.dumps({"world": a.world, "bag": name, "seeds": len(bags),
+                                                  # the MPC's values of every swept knob at the best point: what
+                                                  # config/ (with the world's) should hold (test_benches checks)
+                                                  "chosen": {k: chosen[k] for k in keys},
                                                   "points": [{k: v for k, v in r.items() if k != "runs"}
                                                              for r in agg], "runs": rows}, indent=1))
     plot(agg, a.out / "sweep.png")

@@ -79,9 +79,23 @@ def test_sweep_quick_writes_its_table_and_names_the_best_point(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     md = (tmp_path / "sweep.md").read_text()
     assert "score (pos/DLS + att/DLS)" in md and "Lowest score of the realisable MPC points" in md
-    rows = json.loads((tmp_path / "sweep.json").read_text())
-    assert {r["kind"] for r in rows} == {"dls", "oracle", "mpc_fixed_tm", "mpc"}
+    doc = json.loads((tmp_path / "sweep.json").read_text())
+    assert {r["kind"] for r in doc["runs"]} == {"dls", "oracle", "mpc_fixed_tm", "mpc"}
+    assert {"N_p", "N_c", "ar_order"} <= set(doc["chosen"]) and len(doc["points"]) == 6
     assert (tmp_path / "sweep.png").stat().st_size > 0
+
+
+def test_the_config_holds_the_realistic_sweeps_chosen_point():
+    """docs/sweep_realistic.json is bench/sweep.py --world realistic --seeds 3: the controller's defaults (with
+    the realistic world's) are its lowest-scoring MPC point in every swept knob."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    import sweep
+
+    doc = json.loads((ROOT / "docs" / "sweep_realistic.json").read_text())
+    assert doc["world"] == "realistic" and doc["seeds"] == 3
+    now = sweep.controller_values("mpc", "realistic")
+    for key, value in doc["chosen"].items():
+        assert now[key] == value, f"{key}: config holds {now[key]}, the sweep chose {value}"
 
 
 def test_estimator_bench_prints_its_errors():

@@ -60,12 +60,16 @@ nodes:
     friction_coulomb: [0.08, 0.08, 0.08, 0.08, 0.02, 0.02, 0.02]
     friction_static: [0.104, 0.104, 0.104, 0.104, 0.026, 0.026, 0.026]
     friction_viscous: [0.05, 0.05, 0.05, 0.05, 0.01, 0.01, 0.01]
-  mpc_node: &told_delay
-    # The controllers are told the same command latency and plan for the instant their command acts (delay
-    # compensation; bench/sweep.py --world realistic measures it off).
+  # The controllers are told the same command latency and plan for the instant their command acts (delay
+  # compensation). Their tuning for this world: bench/sweep.py --world realistic --seeds 3 (docs/sweep_realistic.md).
+  mpc_node:
     command_delay_s: 0.002
-  ik_node: *told_delay
-  dls_node: *told_delay
+    predictor: cv                       # on the estimate, constant velocity scored best (the AR: ideal world)
+  ik_node:
+    command_delay_s: 0.002
+  dls_node:
+    command_delay_s: 0.002
+    dls_gain: 15.0                      # the baseline re-tuned for this world too
   observer_node:
     # The command latency a user measures on the arm (a step test) or takes from the path's description: the
     # observer places each command switch there and refines it online within +-4 ms (jitter, the 1 ms cycle).

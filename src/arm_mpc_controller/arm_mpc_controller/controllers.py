@@ -299,13 +299,15 @@ class Controller:
             e = np.concatenate([p_rb[0] - p0, so3_log(R_rb[0] @ R0.T)])
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
             u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, prep.u_posture), dtype=float)
-            if prep.u_bounds is not None:
-                u = np.clip(u, *prep.u_bounds)
             status = "ok"
             info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
             self.rejected_inputs += 1
             return self._decelerate("law_non_finite", info, p_ref_w, R_ref_w)
+        if prep.u_bounds is not None:  # the joint-limit damper, where Δu can reach it this period
+            u_prev = np.clip(self.u_prev, -self.u_max, self.u_max)
+            u = np.clip(u, np.minimum(prep.u_bounds[0], u_prev + self.du_max),
+                        np.maximum(prep.u_bounds[1], u_prev - self.du_max))
         u_safe = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), u, self.u_max, self.du_max)
         if np.max(np.abs(u_safe - u)) > 1e-9:
             self.clamps += 1

@@ -178,3 +178,106 @@ def test_step_in_parts_equals_step(kind):
         plant.step(a.u, T_C)
     with pytest.raises(ValueError, match="base view"):
         parts.prepare(1.0, plant.q, plant.qd, base_view=parts.prepare_base(0.99))
+
+
+def delayed_loop(kind, delay, told, duration=2.0):
+    """closed_loop with a transport delay between the law and the lag plant (1 ms steps); the law told ``told``."""
+    model = load_gen3_model()
+    cfg = ControllerConfig(kind=kind, mpc=MPCParams(max_solve_time_s=0.0), command_delay_s=told)
+    ctl = Controller(cfg, model=model)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, 0.05))
+    for tb in np.arange(-3.0, 0.0, T_C):
+        ctl.add_base_sample(tb, *(a[0] for a in vessel(tb)))
+    on_way, u_drive, errs, off = [], np.zeros(7), [], cfg.base_offset
+    for t in np.arange(0.0, duration, T_C):
+        ctl.add_base_sample(t, *(a[0] for a in vessel(t)))
+        out = ctl.step(t, plant.q, plant.qd, np.full(7, 0.05))
+        p, q, _, _ = (a[0] for a in vessel(t))
+        R_u = so3_exp(_rv(q))
+        p_ee, R_ee = model.fk(plant.q)
+        errs.append(pose_errors(p + R_u @ (off.xyz + off.R @ p_ee), R_u @ off.R @ R_ee, out.p_ref_world,
+                                out.R_ref_world))
+        on_way.append((t + delay, out.u))
+        for s in range(10):
+            while on_way and on_way[0][0] <= t + s * 1e-3 + 1e-9:
+                u_drive = on_way.pop(0)[1]
+            plant.step(u_drive, 1e-3)
+    e = np.array(errs)[100:]
+    return e[:, 0].mean(), e[:, 1].mean()
+
+
+def test_delay_compensation_recovers_the_undelayed_loop():
+    """30 ms between command and drive (three ticks): planned for, the loop tracks as if there were none."""
+    ideal = delayed_loop("mpc_fixed_tm", 0.0, 0.0)
+    blind = delayed_loop("mpc_fixed_tm", 0.03, 0.0)
+    told = delayed_loop("mpc_fixed_tm", 0.03, 0.03)
+    assert told[0] < 0.2 * blind[0] and told[1] < 0.2 * blind[1], (blind, told)
+    assert told[0] < 1.5 * ideal[0] and told[1] < 1.5 * ideal[1], (ideal, told)
+
+
+def test_delay_carry_over_uses_every_command_on_its_way():
+    """Over the delay the drive still acts on the commands sent before (the newest from t - t_c + delay on)."""
+    model = load_gen3_model()
+    ctl = Controller(ControllerConfig(kind="dls", command_delay_s=0.025), model=model)
+    sent = [np.full(7, 0.1), np.full(7, 0.2), np.full(7, 0.3)]  # ticks k-3, k-2, k-1
+    for u in sent:
+        ctl._emit(u)
+    q, qd = ctl.carry_over_delay(np.zeros(7), np.zeros(7))
+    plant = LagJointPlant(lambda q: None, np.zeros(7), ctl.T_m_nominal)
+    plant.step(sent[0], 0.005)   # k-3's acts until k-2's arrives at t + 5 ms
+    plant.step(sent[1], 0.010)   # k-2's until t + 15 ms
+    plant.step(sent[2], 0.010)   # k-1's until t + 25 ms, when tick k's own takes over
+    assert np.allclose(q, plant.q, atol=1e-12) and np.allclose(qd, plant.qd, atol=1e-12)
+    assert ControllerConfig(kind="dls").command_delay_s == 0.0
+    with pytest.raises(ValueError, match="command_delay_s"):
+        ControllerConfig(kind="dls", command_delay_s=-0.001)
+
+
+@pytest.mark.parametrize("kind", ["mpc", "dls", "ik"])
+def test_joint_limit_damper_bounds_every_law_near_a_limit(kind):
+    """joint_4 0.01 rad from the damper's margin to its limit: every law's command stays inside the damper's
+    bounds (the joint brakes before the drive's own limit would clamp it); off, only ±u_max remains."""
+    model = load_gen3_model()
+    hi = model.upper[3]
+    q = Q_HOME.copy()
+    q[3] = hi - 0.06   # 0.01 rad beyond the 0.05 rad margin
+    ctl = make(kind)
+    off = Controller(ControllerConfig(kind=kind, mpc=MPCParams(max_solve_time_s=0.0), joint_limit_time_s=0.0))
+    lo_b, hi_b = ctl.joint_limit_bounds(q)
+    assert hi_b[3] == pytest.approx((hi - 0.05 - q[3]) / 0.25) and off.joint_limit_bounds(q) is None
+    assert np.all(lo_b <= hi_b) and np.all(hi_b <= ctl.u_max) and np.all(lo_b >= -ctl.u_max)
+    ctl.add_base_sample(0.0, [0, 0, -0.3], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+    for k in range(30):  # the reference 30 cm away: the law asks for large velocities
+        out = ctl.step(k * T_C, q, np.zeros(7))
+        assert np.all(out.u <= hi_b + 1e-12) and np.all(out.u >= lo_b - 1e-12)
+    assert np.max(np.abs(out.u)) > 0.3  # the others do move
+
+
+def test_mpc_command_bounds_hold_and_stay_feasible():
+    """MPC.solve with command bounds: the plan keeps them where Δu can reach them, and a previous command
+    beyond a bound is brought back at the Δu limit (no infeasible problem)."""
+    from arm_mpc_controller.mpc import MPC
+
+    model = load_gen3_model()
+    mpc = MPC(7, MPCParams(max_solve_time_s=0.0))
+    p0, R0, J = model.fk_jacobian(Q_HOME)
+    X_d = np.zeros((mpc.N_p, 12))
+    X_d[:, 2] = 0.05  # 5 cm up over the whole horizon
+    free = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), X_d, np.zeros(7))
+    j = int(np.argmax(np.abs(free.u)))
+    lo, hi = -mpc.u_max.copy(), mpc.u_max.copy()
+    (hi if free.u[j] > 0 else lo)[j] = 0.5 * free.u[j]
+    mpc.reset()
+    held = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), X_d, np.zeros(7), u_bounds=(lo, hi))
+    assert held.status == "solved" and abs(held.u[j]) <= 0.5 * abs(free.u[j]) + 1e-3
+    assert np.all(held.u_sequence <= hi + 1e-3) and np.all(held.u_sequence >= lo - 1e-3)
+    # u_prev 0.5 rad/s above a bound of 0: one period can take it down by du_max only
+    u_prev = np.zeros(7)
+    u_prev[j] = 0.5
+    lo2, hi2 = -mpc.u_max.copy(), mpc.u_max.copy()
+    hi2[j] = 0.0
+    mpc.reset()
+    back = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), np.zeros((mpc.N_p, 12)), u_prev,
+                     u_bounds=(lo2, hi2))
+    assert back.status in ("solved", "solved_inaccurate")
+    assert back.u[j] == pytest.approx(0.5 - mpc.du_max[j], abs=1e-3)

@@ -193,3 +193,38 @@ def test_constant_acceleration_uses_the_bags_acceleration():
         bare.add_sample(t, 0.5 * a * t * t, [0, 0, 0, 1], a * t, [0, 0, 0])
     assert np.allclose(bare.predict(1.0, times).p, pv.p)
     assert not ca.add_sample(1.5, [0, 0, 0], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0], [np.nan, 0, 0])  # refused
+
+
+@pytest.mark.parametrize("kind", ["ar", "cv", "ca"])
+@pytest.mark.parametrize("velocity_model", ["pose", "twist"])
+def test_predictions_on_noisy_estimated_motion_stay_bounded(kind, velocity_model):
+    """Fed as usv_state_estimator feeds it (100 Hz off the tick grid, a position error that each 10 Hz fix moves
+    and the output blends in, noisy twist and acceleration): every prediction over the horizon is finite and
+    stays within a few cm / a degree of the truth."""
+    rng = np.random.default_rng(11)
+    pred = make_predictor(PredictorParams(kind=kind, velocity_model=velocity_model))
+    ts = np.arange(0.003, 30.0, T_C)   # the IMU's phase: never on a control tick
+    P, Rv = waves(ts)
+    V, W = _wave_twist(ts)
+    offset, target = np.zeros(3), np.zeros(3)
+    worst_p, worst_r, worst_v = 0.0, 0.0, 0.0
+    for i, t in enumerate(ts):
+        if i % 10 == 0:  # a GNSS fix moves the estimate's position error (about 1.4 cm RMS) ...
+            target = 0.7 * target + 0.01 * rng.standard_normal(3)
+        offset += (target - offset) * (T_C / 0.3)  # ... which the output takes in over 0.3 s (output_smoothing_s)
+        R = _R(Rv[i] + 3e-4 * rng.standard_normal(3))
+        pred.add_sample(t, P[i] + offset, rotvec_to_quat(Rv[i]), v_body=R.T @ (V[i] + 0.005 * rng.standard_normal(3)),
+                        w_body=W[i] + 1e-3 * rng.standard_normal(3), a_body=R.T @ (0.05 * rng.standard_normal(3)))
+        tick = np.ceil(t / T_C) * T_C + T_C
+        if t >= 5.0 and i % 7 == 0:
+            times = tick + T_C * np.arange(1, N_P + 1)
+            out = pred.predict(tick, times)
+            assert np.all(np.isfinite(out.p)) and np.all(np.isfinite(out.R)) and np.all(np.isfinite(out.v_world))
+            assert np.all(np.isfinite(out.w_body))
+            pt, rt = waves(times)
+            worst_p = max(worst_p, float(np.max(np.linalg.norm(out.p - pt, axis=1))))
+            r_err = [quat_to_rotvec(quat_mul(quat_conj(rotvec_to_quat(rt[j])), _quat(out.R[j]))) for j in range(N_P)]
+            worst_r = max(worst_r, float(np.max(np.linalg.norm(r_err, axis=1))))
+            worst_v = max(worst_v, float(np.max(np.linalg.norm(out.v_world - _wave_twist(times)[0], axis=1))))
+    # the motion spans ±0.5 m and ±3° and reaches ~0.7 m/s; the estimate's own error reaches ~4 cm
+    assert worst_p < 0.08 and np.degrees(worst_r) < 2.0 and worst_v < 1.0, (worst_p, np.degrees(worst_r), worst_v)

@@ -38,6 +38,8 @@ class ClosedLoopResult:
     statuses: dict = field(default_factory=dict)
     prediction_nrmse: float | None = None
     mean_tilt_error_deg: float = float("nan")   # the plate normal's angle from the reference's (roll and pitch)
+    sensing_floor: dict | None = None           # metrics.sensing_floor's means (position_cm, attitude_deg,
+                                                # tilt_deg) when the controller is given base_samples
 
 
 def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
@@ -68,7 +70,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     t_true_next, T_true_held = 0.0, None
 
     from ..controllers import Controller
-    from ..reference import pose_errors, quat_to_matrix
+    from ..reference import matrix_to_quat, pose_errors, quat_to_matrix
 
     if not duration_s > warmup_s >= 0:
         raise ValueError(f"need duration_s > warmup_s >= 0, got {duration_s}, {warmup_s}")
@@ -111,7 +113,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         obs.update(0.0, v0, q0)   # the joint state stamped 0 (no command yet: the drive rests)
     if samples is not None:
         samples.append((0.0, q0, v0, u.copy()))
-    pos_err, att_err, tilt_err, cpu, tm_err = [], [], [], [], []
+    pos_err, att_err, tilt_err, cpu, tm_err, refs = [], [], [], [], [], []
     statuses: dict[str, int] = {}
     for k in range(n_ticks):
         t_k = k * t_c
@@ -152,6 +154,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
             pos_err.append(e_p)
             att_err.append(e_r)
             tilt_err.append(np.arccos(np.clip(R_w[:, 2] @ out.R_ref_world[:, 2], -1.0, 1.0)))
+            refs.append((t_k, out.p_ref_world, matrix_to_quat(out.R_ref_world)))
             if obs is not None or samples is not None:
                 T_true = arm.true_time_constants()
                 if obs is not None:
@@ -178,6 +181,16 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
                 obs.update(t_s, v_s, q_s)
             if samples is not None:
                 samples.append((t_s, q_s, v_s, u.copy()))
+    floor = None
+    if base_samples is not None and refs:
+        from .metrics import PoseSeries, sensing_floor
+
+        f = sensing_floor(PoseSeries(np.array([r[0] for r in refs]), np.array([r[1] for r in refs]),
+                                     np.array([r[2] for r in refs])),
+                          PoseSeries(np.asarray(base_samples.t), base_samples.p, base_samples.quat),
+                          PoseSeries(track.t - start_offset_s, track.p, track.quat))
+        floor = {"position_cm": float(100 * f["position"].mean()), "attitude_deg": float(np.degrees(f["attitude"].mean())),
+                 "tilt_deg": float(np.degrees(f["tilt"].mean()))}
     pe, ae = np.array(pos_err), np.degrees(np.array(att_err))
     cpu_ms = 1e3 * np.array(cpu)
     tm = None
@@ -190,4 +203,4 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
         step_cpu_ms_mean=float(cpu_ms.mean()), step_cpu_ms_p99=float(np.percentile(cpu_ms, 99)),
         time_constant_error_pct=tm, ticks=int(pe.size), statuses=statuses,
         prediction_nrmse=None if nrmse is None or not np.isfinite(nrmse) else float(nrmse),
-        mean_tilt_error_deg=float(np.degrees(np.mean(tilt_err))))
+        mean_tilt_error_deg=float(np.degrees(np.mean(tilt_err))), sensing_floor=floor)

@@ -170,6 +170,13 @@ def tracking_errors(rec: RunRecording) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return common / 1e9, p_err, rotation_angle(R_rel)
 
 
+def tilt_errors(rec: RunRecording) -> np.ndarray:
+    """Per tick (the ticks of tracking_errors): the plate normal's tilt from the reference's [rad]."""
+    _, i_ee, i_ref = np.intersect1d(np.round(rec.ee.t * 1e9).astype(np.int64),
+                                    np.round(rec.ref.t * 1e9).astype(np.int64), return_indices=True)
+    return tilt_angle(rec.ee.R[i_ee], rec.ref.R[i_ref])
+
+
 def time_constant_error_pct(rec: RunRecording, warmup_s: float) -> float | None:
     """Median over joints of the median |T_hat - T_true| / T_true (%), after warm-up, matched by stamp."""
     if rec.tm_est is None or rec.tm_true is None:
@@ -272,6 +279,32 @@ def base_estimate_rms(rec: RunRecording, warmup_s: float) -> dict:
             "heading_deg": math.degrees(rms(e["heading"]))}
 
 
+def tilt_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """(N,) angle between the z axes of two rotation series [rad]: the plate normal's tilt against the
+    reference's, roll and pitch together without yaw (what the paper's Fig. 3 shows)."""
+    za, zb = R_a[:, :, 2], R_b[:, :, 2]
+    return np.arctan2(np.linalg.norm(np.cross(za, zb), axis=1), np.einsum("ij,ij->i", za, zb))
+
+
+def sensing_floor(ref: PoseSeries, est: PoseSeries, truth: PoseSeries) -> dict:
+    """What a perfect arm would still miss by: the plate placed exactly on the reference as the controller sees
+    it from the estimated vessel pose (T_true · T_est⁻¹ · T_ref), at each reference stamp within both series.
+    Per-sample arrays (t, position [m], attitude [rad], tilt [rad]); no controller can do better on average
+    (in lockstep the estimate at a tick is the newest one stamped at or before it)."""
+    t = ref.t[(ref.t >= max(est.t[0], truth.t[0])) & (ref.t <= min(est.t[-1], truth.t[-1]))]
+    i = np.clip(np.searchsorted(est.t, t, side="right") - 1, 0, est.t.size - 1)
+    k = np.searchsorted(ref.t, t)
+    p_e, R_e = est.p[i], est.R[i]
+    p_t = np.stack([np.interp(t, truth.t, truth.p[:, d]) for d in range(3)], axis=1)
+    R_t = _quat_to_R(slerp_series(truth.t, truth.quat, t))
+    p_ref, R_ref = ref.p[k], ref.R[k]
+    D = np.einsum("nij,nkj->nik", R_t, R_e)   # R_true R_estᵀ
+    p_act = np.einsum("nij,nj->ni", D, p_ref - p_e) + p_t
+    R_act = np.einsum("nij,njk->nik", D, R_ref)
+    return {"t": t, "position": np.linalg.norm(p_act - p_ref, axis=1), "attitude": rotation_angle(D),
+            "tilt": tilt_angle(R_act, R_ref)}
+
+
 def summarise(rec: RunRecording, warmup_s: float) -> dict:
     """The error figures of summary.json for one run (errors after `warmup_s` of sim time)."""
     t, p_err, a_err = tracking_errors(rec)
@@ -279,6 +312,14 @@ def summarise(rec: RunRecording, warmup_s: float) -> dict:
     if not keep.any():
         raise ValueError(f"the run has no ticks after the {warmup_s} s warm-up: run longer than that")
     p_cm, a_deg = p_err[keep] * 100.0, np.degrees(a_err[keep])
+    floor = {"position_cm": None, "attitude_deg": None, "tilt_deg": None}
+    if rec.base is not None and rec.base_truth is not None and rec.base.t.size > 1 and rec.base_truth.t.size > 1:
+        f = sensing_floor(PoseSeries(rec.ref.t[rec.ref.t >= warmup_s], rec.ref.p[rec.ref.t >= warmup_s],
+                                     rec.ref.quat[rec.ref.t >= warmup_s]), rec.base, rec.base_truth)
+        if f["t"].size:
+            floor = {"position_cm": float(f["position"].mean() * 100.0),
+                     "attitude_deg": float(np.degrees(f["attitude"].mean())),
+                     "tilt_deg": float(np.degrees(f["tilt"].mean()))}
     return {
         "ticks_evaluated": int(keep.sum()),
         "mean_position_error_cm": float(p_cm.mean()),
@@ -287,7 +328,12 @@ def summarise(rec: RunRecording, warmup_s: float) -> dict:
         "mean_attitude_error_deg": float(a_deg.mean()),
         "rms_attitude_error_deg": float(np.sqrt((a_deg**2).mean())),
         "max_attitude_error_deg": float(a_deg.max()),
+        "mean_tilt_error_deg": float(np.degrees(tilt_errors(rec)[keep]).mean()),
         "time_constant_error_pct": time_constant_error_pct(rec, warmup_s),
+        # the sensing floor: a perfect arm on the estimated vessel pose (= 0 when the truth is relayed)
+        "sensing_floor_position_cm": floor["position_cm"],
+        "sensing_floor_attitude_deg": floor["attitude_deg"],
+        "sensing_floor_tilt_deg": floor["tilt_deg"],
     }
 
 

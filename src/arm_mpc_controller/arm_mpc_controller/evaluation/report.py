@@ -54,9 +54,9 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
         "Mean errors in `world` over each run after its warm-up, measured from the recordings; the paper's",
         "figures (Section III) beside them. Several seeds of a scenario are shown as mean ± half-range.",
         "",
-        "| sea state | controller | position error (cm) | attitude error (deg) | paper: position (cm) | paper: attitude (deg) "
-        "| max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) | T_m error (%) | RTF |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| sea state | controller | position error (cm) | attitude error (deg) | tilt error (deg) | paper: position (cm) "
+        "| paper: attitude (deg) | max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) | T_m error (%) | RTF |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in scenarios:
         ctrls = sorted({r["controller"] for r in runs if r["scenario"] == s},
@@ -76,11 +76,28 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
                 solve = f"{cell('mpc_solve_ms_p50', 3)} / {cell('mpc_solve_ms_p99', 3)}"
             lines.append(
                 f"| {s} | {LABELS.get(c, c)} | {cell('mean_position_error_cm', 3)} | {cell('mean_attitude_error_deg', 3)} "
-                f"| {pp} | {pa} | {cell('max_position_error_cm')} | {cell('max_attitude_error_deg')} | {solve} "
+                f"| {cell('mean_tilt_error_deg', 3)} | {pp} | {pa} | {cell('max_position_error_cm')} | {cell('max_attitude_error_deg')} | {solve} "
                 f"| {cell('time_constant_error_pct', 1)} | {cell('realtime_factor', 2)} |"
             )
-    lines += ["", *improvement_lines(runs)]
+    lines += ["", "Attitude error: the full angle between the plate's and the reference's orientation (yaw included); "
+              "tilt: the plate normal's angle from the reference's (roll and pitch, as the paper's Fig. 3).", ""]
+    lines += [*floor_lines(runs, scenarios), *improvement_lines(runs)]
     return "\n".join(lines) + "\n"
+
+
+def floor_lines(runs: list[dict], scenarios: list[str]) -> list[str]:
+    """The sensing floor of each scenario: what a perfect arm on the estimated vessel pose would still miss by."""
+    out = []
+    for s in scenarios:
+        rs = [r for r in runs if r["scenario"] == s and r.get("sensing_floor_position_cm") is not None]
+        if not rs or max(r["sensing_floor_position_cm"] for r in rs) < 1e-6:
+            continue
+        f = {k: statistics.fmean(r[k] for r in rs) for k in ("sensing_floor_position_cm",
+                                                              "sensing_floor_attitude_deg", "sensing_floor_tilt_deg")}
+        out.append(f"- {s}: sensing floor (the plate exactly on the reference as seen from the estimated vessel "
+                   f"pose): {f['sensing_floor_position_cm']:.3f} cm, {f['sensing_floor_attitude_deg']:.3f} deg "
+                   f"(tilt {f['sensing_floor_tilt_deg']:.3f} deg)")
+    return out
 
 
 def improvement_lines(runs: list[dict]) -> list[str]:

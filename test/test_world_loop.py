@@ -1,0 +1,56 @@
+"""The pure closed loop in a world (experiment/world_loop.py) is given what the node graph is given: the same
+node parameters as run_experiment.py sets, the estimator's output on the world's sensors as base motion, and the
+controller's delay compensation and joint-limit damper as the world sets them."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import run_experiment  # noqa: E402
+from experiment import world_loop  # noqa: E402
+from experiment.world import load_world  # noqa: E402
+
+
+@pytest.mark.parametrize("world", ["ideal", "realistic", "realistic_no_delay_compensation"])
+@pytest.mark.parametrize("seed", [1, 3])
+def test_the_pure_loop_takes_the_node_graphs_parameters(world, seed, tmp_path):
+    run = run_experiment.Run("open_sea", ROOT / "bags" / "open_sea_ss3", "mpc", 2.0, "lockstep", tmp_path, 0, "",
+                             seed=seed, world=world)
+    nodes = run_experiment.run_overrides(run)
+    w = load_world(world)
+    sim = world_loop.sim_values(w, seed)
+    # the run's plumbing (the loop hands the tick's joint state over directly, as /joint_states/control_rate)
+    plumbing = {"duration_s", "mode", "base_motion_source", "start_gate_topic", "lockstep_min_subscribers",
+                "joint_states_topic"}
+    sim_keys = set(nodes["sim_node"]["ros__parameters"]) - plumbing
+    assert {"noise_seed", "plant_seed"} <= sim_keys
+    for k in sim_keys:
+        assert sim[k] == nodes["sim_node"]["ros__parameters"][k], k
+    ctl = world_loop.controller_values(w, "mpc")
+    for k, v in nodes["mpc_node"]["ros__parameters"].items():
+        if k not in plumbing:
+            assert ctl[k] == v, k
+    told = 0.0 if world != "realistic" else 0.002
+    assert ctl["command_delay_s"] == told and sim["command_delay_s"] == (0.0 if world == "ideal" else 0.002)
+
+
+def test_the_realistic_base_is_the_estimate_not_the_truth():
+    from usv_motion_player.base_motion import load_base_motion
+
+    track = load_base_motion(ROOT / "bags" / "inner_bay_ss1")
+    w = load_world("realistic")
+    inp = world_loop.world_inputs(track, w, 1, 3.0)
+    ideal = world_loop.world_inputs(track, load_world("ideal"), 1, 3.0)
+    assert np.array_equal(ideal.base.t, track.t) and ideal.base.p is track.p
+    b = inp.base
+    # the IMU's 100 Hz, off the control ticks (stamped at release: 3 ms phase + 5 ms latency); near the truth
+    assert b.t.size > 250 and np.allclose(np.diff(b.t), 0.01, atol=1e-6)
+    assert abs((b.t[0] * 1000) % 10 - 8.0) < 1e-6
+    true_p = np.stack([np.interp(b.t, track.t, track.p[:, k]) for k in range(3)], axis=1)
+    err = np.linalg.norm(b.p - true_p, axis=1)[100:]
+    assert 1e-4 < np.median(err) < 0.05
+    assert inp.sim_kwargs["plant"].payload_mass == 1.0 and inp.command_path().delay_ns == 2_000_000
