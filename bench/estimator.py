@@ -32,69 +32,24 @@ sys.path.insert(0, str(ROOT))
 for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
-from arm_mpc_controller.evaluation.metrics import _quat_to_R, pose_estimate_errors  # noqa: E402
+from arm_mpc_controller.evaluation.metrics import pose_estimate_errors  # noqa: E402
 from experiment.world import WorldError, load_world  # noqa: E402
-from gen3_sim.dynamics import BaseState  # noqa: E402
-from gen3_sim.sensors import GnssSpec, HullImu, ImuSpec, RtkGnss  # noqa: E402
+from experiment.world_loop import estimated_base  # noqa: E402
 from usv_motion_player.base_motion import load_base_motion  # noqa: E402
-from usv_motion_player.estimator import UsvStateEstimator  # noqa: E402
-from usv_motion_player.estimator_node import PARAMS as EST_PARAMS, estimator_params  # noqa: E402
 
 CASES = ("imu+gnss", "imu_only", "gnss_dropout", "wrong_start")
 DROPOUT = (20.0, 30.0)
 IMU_ONLY_SETTLE_S = 30.0  # IMU alone, the levelling error of the start decays over ~20 s (the table says from when)
 
 
-def sensor_specs(world):
-    s = {**{k: v.default for k, v in __import__("gen3_sim.sim_node", fromlist=["PARAMS"]).PARAMS.items()},
-         **world.params("sim_node")}
-    imu = ImuSpec(rate_hz=s["imu_rate_hz"], latency_s=s["imu_latency_s"], phase_s=s["imu_phase_s"],
-                  lever_arm=tuple(s["imu_lever_arm"]), gyro_noise_density=s["imu_gyro_noise_density"],
-                  gyro_bias_random_walk=s["imu_gyro_bias_random_walk"], gyro_turn_on_bias=s["imu_gyro_turn_on_bias"],
-                  gyro_scale_factor=s["imu_gyro_scale_factor"], accel_noise_density=s["imu_accel_noise_density"],
-                  accel_bias_random_walk=s["imu_accel_bias_random_walk"],
-                  accel_turn_on_bias=s["imu_accel_turn_on_bias"], accel_scale_factor=s["imu_accel_scale_factor"])
-
-    def gnss(dropouts=()):
-        return GnssSpec(rate_hz=s["gnss_rate_hz"], latency_s=s["gnss_latency_s"], phase_s=s["gnss_phase_s"],
-                        lever_arm=tuple(s["gnss_lever_arm"]), sigma_horizontal=s["gnss_sigma_horizontal"],
-                        sigma_vertical=s["gnss_sigma_vertical"], dropouts=tuple(dropouts))
-    return imu, gnss
-
-
-def truth_at(track, t: float) -> BaseState:
-    s = track.sample(t)
-    return BaseState(p=s["p"], R=_quat_to_R(s["quat"][None])[0], v_body=s["v_body"], w_body=s["w_body"],
-                     a_body=s["a_body"], dw_body=s["dw_body"])
-
-
 def run_case(track, world, case: str, duration: float, seed: int = 1) -> dict:
-    imu_spec, gnss_spec = sensor_specs(world)
-    e = {**{k: v.default for k, v in EST_PARAMS.items()}, **world.params("usv_state_estimator")}
-    rpy = None
-    if case == "wrong_start":
-        rpy = (math.radians(5.0), math.radians(-5.0), math.radians(5.0))
-    est = UsvStateEstimator(estimator_params(e), initial_rpy=rpy)
-    imu = HullImu(imu_spec, seed)
-    gnss = None if case == "imu_only" else RtkGnss(gnss_spec([DROPOUT] if case == "gnss_dropout" else []), seed)
-    end_ns = int(duration * 1e9)
-    out_t, out_p, out_q = [], [], []
-    while True:
-        r_imu = imu.next_release_ns()
-        r_gnss = gnss.next_release_ns() if gnss is not None else None
-        if r_gnss is not None and r_gnss <= r_imu:  # a fix stamped <= the IMU sample is used before it
-            s = gnss.sample(truth_at(track, gnss.next_measured_ns() * 1e-9))
-            est.gnss(s.stamp_ns, s.position if s.fix else None, s.sigma)
-            continue
-        if r_imu > end_ns:
-            break
-        s = imu.sample(truth_at(track, imu.next_measured_ns() * 1e-9))
-        o = est.imu(s.stamp_ns, s.gyro, s.accel)
-        out_t.append(o.stamp_ns * 1e-9)
-        out_p.append(o.p)
-        q = __import__("pinocchio").Quaternion(o.R)
-        out_q.append((q.x, q.y, q.z, q.w))
-    return {"t": np.array(out_t), "p": np.array(out_p), "quat": np.array(out_q), "stats": dict(est.stats)}
+    """The estimator's output in this case (experiment.world_loop.estimated_base: the world's sensors on the truth,
+    fed to usv_state_estimator in stamp order, as sim_node and the node do it)."""
+    rpy = (math.radians(5.0), math.radians(-5.0), math.radians(5.0)) if case == "wrong_start" else None
+    base, stats = estimated_base(track, world, seed, duration, initial_rpy=rpy,
+                                 gnss_enabled=False if case == "imu_only" else None,
+                                 gnss_dropouts=[DROPOUT] if case == "gnss_dropout" else ())
+    return {"t": base.t, "p": base.p, "quat": base.quat, "stats": stats}
 
 
 def figures(track, res: dict, t0: float, t1: float) -> dict:

@@ -49,6 +49,12 @@ mpc_node:
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
+    # Delay compensation: latency from a command's stamp to the drive acting on it [s]; 0 = none (the realistic world sets 2 ms)
+    command_delay_s: 0.0
+    # Joint-limit damper: distance kept from each position limit [rad]
+    joint_limit_margin: 0.05
+    # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
+    joint_limit_time_s: 0.25
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -178,6 +184,12 @@ ik_node:
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
+    # Delay compensation: latency from a command's stamp to the drive acting on it [s]; 0 = none (the realistic world sets 2 ms)
+    command_delay_s: 0.0
+    # Joint-limit damper: distance kept from each position limit [rad]
+    joint_limit_margin: 0.05
+    # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
+    joint_limit_time_s: 0.25
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -307,6 +319,12 @@ dls_node:
     # Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the controller never waits for the...
     T_m_prior_std: 0.025  # Confidence gate: how far a joint's T_m may be from the nominal [s]; the observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest
     T_m_previous_tick: true
+    # Delay compensation: latency from a command's stamp to the drive acting on it [s]; 0 = none (the realistic world sets 2 ms)
+    command_delay_s: 0.0
+    # Joint-limit damper: distance kept from each position limit [rad]
+    joint_limit_margin: 0.05
+    # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
+    joint_limit_time_s: 0.25
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)

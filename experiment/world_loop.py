@@ -94,12 +94,12 @@ def truth_at(track, t: float):
 
 def hull_sensors(sim: dict, gnss_dropouts=()):
     """The hull IMU and RTK receiver of sim_node's parameters (None for one that is disabled)."""
-    from gen3_sim.sim_node import SimNode
+    from gen3_sim.sensors import hull_sensors_from_params
 
     s = dict(sim)
     if gnss_dropouts:
         s["gnss_dropouts_s"] = [x for d in gnss_dropouts for x in d]
-    sensors = SimNode._make_hull_sensors(s)
+    sensors = hull_sensors_from_params(s)
     return sensors.get("imu"), sensors.get("gnss")
 
 
@@ -162,14 +162,9 @@ class WorldInputs:
                            seed=s["plant_seed"])
 
     def encoders(self):
-        from gen3_sim.sensors import EncoderSpec, JointEncoders
+        from gen3_sim.sensors import encoders_from_params
 
-        s = self.sim
-        return JointEncoders(EncoderSpec(position_resolution=s["encoder_resolution_rad"],
-                                         velocity_source=s["encoder_velocity_source"],
-                                         position_noise_std=s["noise_position_std"],
-                                         velocity_noise_std=s["noise_velocity_std"]),
-                             n=7, period_s=s["joint_state_period"], seed=s["noise_seed"])
+        return encoders_from_params(self.sim)
 
 
 def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -> WorldInputs:

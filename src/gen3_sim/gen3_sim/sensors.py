@@ -232,3 +232,36 @@ class JointEncoders:
 
 
 __all__ = ["DATUM", "ImuSpec", "GnssSpec", "EncoderSpec", "HullImu", "RtkGnss", "JointEncoders", "ImuSample", "GnssSample"]
+
+
+def hull_sensors_from_params(p: dict) -> dict:
+    """sim_node's hull IMU and RTK receiver from its parameters ({'imu': HullImu, 'gnss': RtkGnss}, each only when
+    enabled): the one place the parameters become sensor models (the node and experiment.world_loop)."""
+    sensors = {}
+    if p["imu_enabled"]:
+        sensors["imu"] = HullImu(ImuSpec(
+            rate_hz=p["imu_rate_hz"], latency_s=p["imu_latency_s"], phase_s=p["imu_phase_s"],
+            lever_arm=tuple(p["imu_lever_arm"]), gyro_noise_density=p["imu_gyro_noise_density"],
+            gyro_bias_random_walk=p["imu_gyro_bias_random_walk"], gyro_turn_on_bias=p["imu_gyro_turn_on_bias"],
+            gyro_scale_factor=p["imu_gyro_scale_factor"], accel_noise_density=p["imu_accel_noise_density"],
+            accel_bias_random_walk=p["imu_accel_bias_random_walk"],
+            accel_turn_on_bias=p["imu_accel_turn_on_bias"], accel_scale_factor=p["imu_accel_scale_factor"]),
+            seed=p["noise_seed"])
+    if p["gnss_enabled"]:
+        d = p["gnss_dropouts_s"]
+        sensors["gnss"] = RtkGnss(GnssSpec(
+            rate_hz=p["gnss_rate_hz"], latency_s=p["gnss_latency_s"], phase_s=p["gnss_phase_s"],
+            lever_arm=tuple(p["gnss_lever_arm"]), sigma_horizontal=p["gnss_sigma_horizontal"],
+            sigma_vertical=p["gnss_sigma_vertical"],
+            dropouts=tuple((d[i], d[i + 1]) for i in range(0, len(d), 2) if d[i + 1] > d[i])),
+            seed=p["noise_seed"])
+    return sensors
+
+
+def encoders_from_params(p: dict, n: int = 7) -> JointEncoders:
+    """sim_node's joint encoders from its parameters."""
+    return JointEncoders(EncoderSpec(position_resolution=p["encoder_resolution_rad"],
+                                     velocity_source=p["encoder_velocity_source"],
+                                     position_noise_std=p["noise_position_std"],
+                                     velocity_noise_std=p["noise_velocity_std"]),
+                         n=n, period_s=p["joint_state_period"], seed=p["noise_seed"])

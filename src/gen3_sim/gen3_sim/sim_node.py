@@ -26,7 +26,7 @@ from .command_path import CommandPath
 from .dynamics import ArmOnMovingBase, BaseState, plant_errors_from_params
 from .model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
                     load_gen3_model)
-from .sensors import DATUM, EncoderSpec, GnssSpec, HullImu, ImuSpec, JointEncoders, RtkGnss
+from .sensors import DATUM, encoders_from_params, hull_sensors_from_params
 
 NODE_NAME = "sim_node"
 P = nu.Param
@@ -211,12 +211,8 @@ class SimNode(Node):
                 acceleration_limits=KORTEX_DRIVER_ACCELERATION_LIMITS if kortex else None)
             self.path = CommandPath(p["command_delay_s"], p["command_jitter_s"], p["command_hold_period_s"],
                                     p["command_hold_phase_s"], step_ns=self.dt_ns, seed=p["plant_seed"])
-            self.encoders = JointEncoders(
-                EncoderSpec(position_resolution=p["encoder_resolution_rad"],
-                            velocity_source=p["encoder_velocity_source"], position_noise_std=p["noise_position_std"],
-                            velocity_noise_std=p["noise_velocity_std"]),
-                n=len(self.names), period_s=self.js_ns * 1e-9, seed=p["noise_seed"])
-            self.hull_sensors = self._make_hull_sensors(p)
+            self.encoders = encoders_from_params(p, len(self.names))
+            self.hull_sensors = hull_sensors_from_params(p)
         except ValueError as e:
             raise nu.ParameterError(f"node '{node_name}': {e}") from None
         self.builtin = None
@@ -317,27 +313,6 @@ class SimNode(Node):
         else:
             self.timer = self.create_timer(self.tc_ns * 1e-9, self._realtime_tick)
 
-    @staticmethod
-    def _make_hull_sensors(p) -> dict:
-        sensors = {}
-        if p["imu_enabled"]:
-            sensors["imu"] = HullImu(ImuSpec(
-                rate_hz=p["imu_rate_hz"], latency_s=p["imu_latency_s"], phase_s=p["imu_phase_s"],
-                lever_arm=tuple(p["imu_lever_arm"]), gyro_noise_density=p["imu_gyro_noise_density"],
-                gyro_bias_random_walk=p["imu_gyro_bias_random_walk"], gyro_turn_on_bias=p["imu_gyro_turn_on_bias"],
-                gyro_scale_factor=p["imu_gyro_scale_factor"], accel_noise_density=p["imu_accel_noise_density"],
-                accel_bias_random_walk=p["imu_accel_bias_random_walk"],
-                accel_turn_on_bias=p["imu_accel_turn_on_bias"], accel_scale_factor=p["imu_accel_scale_factor"]),
-                seed=p["noise_seed"])
-        if p["gnss_enabled"]:
-            d = p["gnss_dropouts_s"]
-            sensors["gnss"] = RtkGnss(GnssSpec(
-                rate_hz=p["gnss_rate_hz"], latency_s=p["gnss_latency_s"], phase_s=p["gnss_phase_s"],
-                lever_arm=tuple(p["gnss_lever_arm"]), sigma_horizontal=p["gnss_sigma_horizontal"],
-                sigma_vertical=p["gnss_sigma_vertical"],
-                dropouts=tuple((d[i], d[i + 1]) for i in range(0, len(d), 2) if d[i + 1] > d[i])),
-                seed=p["noise_seed"])
-        return sensors
 
     # -- hull sensors --------------------------------------------------------------------------------
     def _sense_ahead(self):
