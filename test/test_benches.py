@@ -47,13 +47,23 @@ def test_observer_bench_scores_both_estimators_on_each_cell(tmp_path):
             assert 0 <= row[est]["median_pct"] <= row[est]["worst_pct"] and row[est]["rel_std_pct"] > 0
 
 
-@pytest.mark.parametrize("bag", ["open_sea_ss3"])
-def test_predictor_bench_scores_the_three_predictors(bag):
-    r = run_bench("predictor.py", "--bags", str(ROOT / "bags" / bag), "--no-nbp", "--duration", "5",
-                  "--warmup", "5", "--stride", "5")
-    scored = r["results"][bag]
-    for name in ("ar", "hold", "cv"):
-        assert scored[name]["predictions"] > 0 and len(scored[name]["pose"]["position"]) == 4
+def test_predictor_bench_scores_each_predictor_on_the_truth_and_on_the_estimate():
+    """--world realistic: the predictors see the estimator's output, whose own error the scores then carry."""
+    args = ("--bags", str(ROOT / "bags" / "inner_bay_ss1"), "--no-nbp", "--duration", "4", "--warmup", "4",
+            "--stride", "5", "--horizons", "0.05")
+    truth = run_bench("predictor.py", *args)["results"]["inner_bay_ss1"]
+    est = run_bench("predictor.py", *args, "--world", "realistic")["results"]["inner_bay_ss1"]
+    for name in ("ar", "hold", "cv", "ca"):
+        assert est[name]["predictions"] == truth[name]["predictions"] > 0
+        assert len(truth[name]["pose"]["position"]) == len(truth[name]["velocity"]["attitude"]) == 1
+        assert est[name]["pose"]["position"][0] > 2 * truth[name]["pose"]["position"][0]
+
+
+def test_delay_compensation_bench_runs_each_law_both_ways():
+    rows = run_bench("delay_compensation.py", "--duration", "1.5", "--warmup", "0.5", "--delays", "0.02",
+                     "--laws", "dls")
+    assert sorted(r["compensated"] for r in rows) == [False, True]
+    assert all(r["law"] == "dls" and r["delay_s"] == 0.02 and r["pos_cm"] > 0 for r in rows)
 
 
 def test_ik_gain_bench_scores_each_scale_and_seed(tmp_path):

@@ -10,9 +10,11 @@ Kinds:
 * ``oracle``       the MPC fed the TRUE future base motion from the bag (OraclePredictor): not realisable, an
                    upper bound on what prediction can give.
 
-Each :meth:`Controller.step` computes FK and the Jacobian once (gen3_sim.model.load_gen3_model), the world
-reference at t, the reference seen from base_link (now for IK/DLS; over the horizon from the predicted base for
-the MPCs), calls the law, and finally clamps the command into ±u_max and u_prev ± du_max whatever the law did.
+Each :meth:`Controller.step` carries the arm over the command delay (command_delay_s; 0: none), computes FK and
+the Jacobian once (gen3_sim.model.load_gen3_model), the world reference, the reference seen from base_link (at
+the instant the command acts for IK/DLS; over the horizon from the predicted base for the MPCs), calls the law,
+bounds each joint near its position limits (the joint-limit damper) and finally clamps the command into ±u_max
+and u_prev ± du_max whatever the law did.
 """
 from __future__ import annotations
 
@@ -54,8 +56,8 @@ class ControllerConfig:
     T_m_prior_std: float = 0.025
     # Delay compensation (a Smith predictor in MPC form): the latency from a command's stamp to the instant the
     # drive acts on it. Every law then plans for that instant: the arm is carried forward over it with the lag
-    # model under the command still in force (u_prev), the base and the reference are predicted to it, and the
-    # MPC's horizon starts there. 0: the command is taken to act at its stamp. The base's own latency needs no
+    # model under the commands still on their way (carry_over_delay), the base and the reference are predicted to
+    # it, and the MPC's horizon starts there. 0: the command is taken to act at its stamp. The base's own latency needs no
     # parameter: the predictor always predicts from its newest sample's stamp.
     command_delay_s: float = 0.0
     # Joint-limit damper of every law: the command of a joint within reach of a position limit is bounded by
