@@ -197,5 +197,6 @@ def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s
     obs = observer_params(inputs.world, **(observer_overrides or {}))
     return run_closed_loop(track, cfg, duration_s, warmup_s, sim_kwargs=inputs.sim_kwargs, observer_params=obs,
                            command_path=inputs.command_path(), encoders=inputs.encoders(),
-                           base_samples=inputs.base, trace=trace,
+                           # without an estimator the loop feeds the bag's truth itself (and has no sensing floor)
+                           base_samples=inputs.base if inputs.world.estimator else None, trace=trace,
                            true_tm_period_s=inputs.sim["true_time_constants_period_s"])

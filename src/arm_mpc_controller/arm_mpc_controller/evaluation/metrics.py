@@ -292,7 +292,7 @@ def sensing_floor(ref: PoseSeries, est: PoseSeries, truth: PoseSeries) -> dict:
     Per-sample arrays (t, position [m], attitude [rad], tilt [rad]); no controller can do better on average
     (in lockstep the estimate at a tick is the newest one stamped at or before it)."""
     t = ref.t[(ref.t >= max(est.t[0], truth.t[0])) & (ref.t <= min(est.t[-1], truth.t[-1]))]
-    i = np.clip(np.searchsorted(est.t, t, side="right") - 1, 0, est.t.size - 1)
+    i = np.clip(np.searchsorted(est.t, t + 1e-9, side="right") - 1, 0, est.t.size - 1)  # (float stamps)
     k = np.searchsorted(ref.t, t)
     p_e, R_e = est.p[i], est.R[i]
     p_t = np.stack([np.interp(t, truth.t, truth.p[:, d]) for d in range(3)], axis=1)
