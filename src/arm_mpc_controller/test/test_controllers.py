@@ -37,7 +37,9 @@ def make(kind, **mpc_kw):
     return Controller(cfg, oracle_track=Track() if kind == "oracle" else None)
 
 
-def closed_loop(ctl, duration=1.5, T_m_true=0.05):
+def closed_loop(ctl, duration=1.5, T_m_true=0.05, delay=0.0):
+    """The law on the lag plant; with ``delay`` [s] each command reaches the plant that much after its tick
+    (the plant integrated in 1 ms steps)."""
     model = load_gen3_model()
     plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, T_m_true))
     us, errs = [], []
@@ -46,6 +48,7 @@ def closed_loop(ctl, duration=1.5, T_m_true=0.05):
     # base history before the start (the node gives the law every sample <= t)
     for tb in np.arange(-3.0, 0.0, T_C):
         ctl.add_base_sample(tb, *(a[0] for a in vessel(tb)))
+    on_way, u_drive = [], np.zeros(7)
     for t in ts:
         ctl.add_base_sample(t, *(a[0] for a in vessel(t)))
         out = ctl.step(t, plant.q, plant.qd, np.full(7, T_m_true))
@@ -56,7 +59,14 @@ def closed_loop(ctl, duration=1.5, T_m_true=0.05):
         p_ee, R_ee = model.fk(plant.q)
         p_w = p + R_u @ (off.xyz + off.R @ p_ee)
         errs.append(pose_errors(p_w, R_u @ off.R @ R_ee, out.p_ref_world, out.R_ref_world))
-        plant.step(out.u, T_C)
+        if delay == 0.0:
+            plant.step(out.u, T_C)
+            continue
+        on_way.append((t + delay, out.u))
+        for s in range(10):
+            while on_way and on_way[0][0] <= t + s * 1e-3 + 1e-9:
+                u_drive = on_way.pop(0)[1]
+            plant.step(u_drive, 1e-3)
     return np.array(us), np.array(errs), out
 
 
@@ -181,29 +191,10 @@ def test_step_in_parts_equals_step(kind):
 
 
 def delayed_loop(kind, delay, told, duration=2.0):
-    """closed_loop with a transport delay between the law and the lag plant (1 ms steps); the law told ``told``."""
-    model = load_gen3_model()
+    """Mean position / attitude error after 1 s with a transport delay to the plant, the law told ``told``."""
     cfg = ControllerConfig(kind=kind, mpc=MPCParams(max_solve_time_s=0.0), command_delay_s=told)
-    ctl = Controller(cfg, model=model)
-    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, 0.05))
-    for tb in np.arange(-3.0, 0.0, T_C):
-        ctl.add_base_sample(tb, *(a[0] for a in vessel(tb)))
-    on_way, u_drive, errs, off = [], np.zeros(7), [], cfg.base_offset
-    for t in np.arange(0.0, duration, T_C):
-        ctl.add_base_sample(t, *(a[0] for a in vessel(t)))
-        out = ctl.step(t, plant.q, plant.qd, np.full(7, 0.05))
-        p, q, _, _ = (a[0] for a in vessel(t))
-        R_u = so3_exp(_rv(q))
-        p_ee, R_ee = model.fk(plant.q)
-        errs.append(pose_errors(p + R_u @ (off.xyz + off.R @ p_ee), R_u @ off.R @ R_ee, out.p_ref_world,
-                                out.R_ref_world))
-        on_way.append((t + delay, out.u))
-        for s in range(10):
-            while on_way and on_way[0][0] <= t + s * 1e-3 + 1e-9:
-                u_drive = on_way.pop(0)[1]
-            plant.step(u_drive, 1e-3)
-    e = np.array(errs)[100:]
-    return e[:, 0].mean(), e[:, 1].mean()
+    _, errs, _ = closed_loop(Controller(cfg), duration, delay=delay)
+    return errs[100:, 0].mean(), errs[100:, 1].mean()
 
 
 def test_delay_compensation_recovers_the_undelayed_loop():
