@@ -19,23 +19,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 
 def point(args) -> dict:
     bag, world_name, law, delay, told, duration, warmup = args
-    from experiment import world_loop
+    import sweep  # the sweep's point: world inputs cached per process, sim_node's parameters changed
+    from experiment.world_loop import sim_values
     from experiment.world import load_world
-    from usv_motion_player.base_motion import load_base_motion
 
-    track = load_base_motion(bag)
-    inp = world_loop.world_inputs(track, load_world(world_name), 1, duration + 1.0)
-    inp.sim["command_delay_s"] = delay
-    inp.sim["command_jitter_s"] = min(inp.sim["command_jitter_s"], delay)
-    r = world_loop.run_world(track, inp, law, duration, warmup, bag_path=bag, command_delay_s=told)
-    return {"law": law, "delay_s": delay, "compensated": told > 0, "pos_cm": r.mean_position_error_cm,
-            "att_deg": r.mean_attitude_error_deg, "max_pos_cm": r.max_position_error_cm}
+    jitter = min(sim_values(load_world(world_name))["command_jitter_s"], delay)
+    r = sweep.run_point(sweep.track_of(bag), bag, law, duration, warmup, world_name, 1,
+                        {"command_delay_s": delay, "command_jitter_s": jitter}, command_delay_s=told)
+    return {"law": law, "delay_s": delay, "compensated": told > 0, "pos_cm": r["pos_cm"], "att_deg": r["att_deg"],
+            "max_pos_cm": r["max_pos_cm"]}
 
 
 def main(argv=None) -> int:

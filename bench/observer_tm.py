@@ -22,7 +22,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,55 +39,35 @@ ESTIMATORS = ("tick_fit", "paper")
 
 
 def observer_params(**kw):
-    """ObserverParams of config/uncertainty_observer.yaml (as the node reads it), with changes."""
-    import yaml
+    """ObserverParams of observer_node in the realistic world (as the node reads them), with changes."""
+    from experiment import world_loop
+    from experiment.world import load_world
 
-    from uncertainty_observer.observer_node import PARAMS, observer_params as from_values
-
-    values = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in PARAMS.items()}
-    values.update(yaml.safe_load((ROOT / "config" / "uncertainty_observer.yaml").read_text())
-                  ["observer_node"]["ros__parameters"])
-    return replace(from_values(values), **kw)
+    return world_loop.observer_params(load_world("realistic"), **kw)
 
 
 def collect(sea: str, noise, delay_ms: float, duration: float, seed: int) -> list:
     """Joint states, commands and true T_m of one cell (closed_loop's samples list)."""
-    import yaml
-
-    from arm_mpc_controller.controller_node import config_from_params, spec_for
+    from arm_mpc_controller.controller_node import config_from_params
     from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+    from experiment import world_loop
     from experiment.world import load_world
     from gen3_sim.command_path import CommandPath
-    from gen3_sim.dynamics import plant_errors_from_params
-    from gen3_sim.sensors import EncoderSpec, JointEncoders
-    from gen3_sim.sim_node import PARAMS as SIM
+    from gen3_sim.sensors import encoders_from_params
     from usv_motion_player.base_motion import load_base_motion
 
-    world = load_world("realistic")
-    sim = {k: v.default for k, v in SIM.items()}
-    sim.update(yaml.safe_load((ROOT / "config" / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"])
-    sim.update(world.params("sim_node"))
-    sim["plant_seed"] = int(sim["plant_seed"]) + seed
-    ctl = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in spec_for("mpc_node").items()}
-    ctl.update(yaml.safe_load((ROOT / "config" / "arm_mpc_controller.yaml").read_text())["mpc_node"]
-               ["ros__parameters"])
-    ctl["controller"] = "mpc_fixed_tm"
-    cfg = config_from_params(ctl)
-    sim_kwargs = {"q0": tuple(sim["initial_joint_positions"]), "T_m": sim["T_m"], "T_i": sim["servo_T_i"],
-                  "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
-                  "base_offset_xyz": tuple(sim["base_offset_xyz"]), "base_offset_rpy": tuple(sim["base_offset_rpy"]),
-                  "plant": plant_errors_from_params(sim)}
+    sim = world_loop.sim_values(load_world("realistic"), seed)  # noise and plant seeds + seed, as a run's
+    # The commands of config/arm_mpc_controller.yaml's MPC (the ideal world sets no controller parameter), so
+    # every cell, and the docs' grid, sees the same command sequence whatever the worlds tune.
+    cfg = config_from_params(world_loop.controller_values(load_world("ideal"), "mpc_fixed_tm"))
     jitter = min(sim["command_jitter_s"], delay_ms * 1e-3)
     path = CommandPath(delay_ms * 1e-3, jitter, seed=sim["plant_seed"])
-    if noise == "encoders":
-        spec = EncoderSpec(position_resolution=sim["encoder_resolution_rad"], velocity_source="difference")
-    else:
-        spec = EncoderSpec(position_resolution=0.0, velocity_source="exact", velocity_noise_std=float(noise))
-    enc = JointEncoders(spec, n=7, period_s=sim["physics_dt"], seed=int(sim["noise_seed"]) + seed)
+    if noise != "encoders":  # white noise of that std on the exact velocity, exact positions
+        sim.update(encoder_resolution_rad=0.0, encoder_velocity_source="exact", noise_velocity_std=float(noise))
     samples: list = []
     track = load_base_motion(ROOT / "bags" / SEAS[sea])
-    run_closed_loop(track, cfg, duration, 0.0, sim_kwargs=sim_kwargs, command_path=path, encoders=enc,
-                    samples=samples)
+    run_closed_loop(track, cfg, duration, 0.0, sim_kwargs=world_loop.plant_kwargs(sim), command_path=path,
+                    encoders=encoders_from_params(sim), samples=samples)
     return samples
 
 

@@ -193,15 +193,21 @@ def plot(agg: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def _job(args):
-    bag, kind, ov, plant, duration, warmup, world, seed = args
+_TRACKS: dict = {}
+
+
+def track_of(bag):
+    """The bag's base motion, loaded once per process."""
     from usv_motion_player.base_motion import load_base_motion
 
-    track = _TRACKS.get(str(bag)) or _TRACKS.setdefault(str(bag), load_base_motion(bag))
-    return run_point(track, bag, kind, duration, warmup, world, seed, plant, **ov)
+    if str(bag) not in _TRACKS:
+        _TRACKS[str(bag)] = load_base_motion(bag)
+    return _TRACKS[str(bag)]
 
 
-_TRACKS: dict = {}
+def _job(args):
+    bag, kind, ov, plant, duration, warmup, world, seed = args
+    return run_point(track_of(bag), bag, kind, duration, warmup, world, seed, plant, **ov)
 
 
 def main(argv=None) -> int:
@@ -232,7 +238,6 @@ def main(argv=None) -> int:
         return 2
     from experiment.world import WorldError, load_world
     from usv_motion_player.bag_io import BagError
-    from usv_motion_player.base_motion import load_base_motion
 
     try:
         load_world(a.world)
@@ -241,7 +246,7 @@ def main(argv=None) -> int:
         else:
             bags = rexp.seed_bags(a.scenario or "open_sea", a.seeds, a.duration, a.out)
         for _, bag in bags:
-            _TRACKS[str(bag)] = load_base_motion(bag)
+            track_of(bag)
     except WorldError as e:
         print(f"sweep: {e}", file=sys.stderr)
         return 2

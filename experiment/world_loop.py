@@ -83,15 +83,6 @@ class BaseSamples:
         return cls(track.t - start_offset_s, track.p, track.quat, track.v_body, track.w_body, track.a_body)
 
 
-def truth_at(track, t: float):
-    from arm_mpc_controller.reference import quat_to_matrix
-    from gen3_sim.dynamics import BaseState
-
-    s = track.sample(t)
-    return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
-                     a_body=s["a_body"], dw_body=s["dw_body"])
-
-
 def hull_sensors(sim: dict, gnss_dropouts=()):
     """The hull IMU and RTK receiver of sim_node's parameters (None for one that is disabled)."""
     from gen3_sim.sensors import hull_sensors_from_params
@@ -111,6 +102,7 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
     outages (start, end) [s] added to the world's."""
     import pinocchio as pin
 
+    from arm_mpc_controller.evaluation.closed_loop import base_state
     from usv_motion_player.estimator import UsvStateEstimator
     from usv_motion_player.estimator_node import PARAMS as EST, estimator_params
 
@@ -128,12 +120,12 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
         r_imu = imu.next_release_ns()
         r_gnss = gnss.next_release_ns() if gnss is not None else None
         if r_gnss is not None and r_gnss <= r_imu:  # a fix stamped <= the IMU sample is used before it
-            s = gnss.sample(truth_at(track, gnss.next_measured_ns() * 1e-9))
+            s = gnss.sample(base_state(track, gnss.next_measured_ns() * 1e-9))
             est.gnss(s.stamp_ns, s.position if s.fix else None, s.sigma)
             continue
         if r_imu > end_ns:
             break
-        s = imu.sample(truth_at(track, imu.next_measured_ns() * 1e-9))
+        s = imu.sample(base_state(track, imu.next_measured_ns() * 1e-9))
         o = est.imu(s.stamp_ns, s.gyro, s.accel)
         q = pin.Quaternion(o.R)
         for k, v in (("t", o.stamp_ns * 1e-9), ("p", o.p), ("quat", (q.x, q.y, q.z, q.w)), ("v_body", o.v_body),
@@ -167,23 +159,27 @@ class WorldInputs:
         return encoders_from_params(self.sim)
 
 
-def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -> WorldInputs:
+def plant_kwargs(sim: dict) -> dict:
+    """ArmOnMovingBase's keyword arguments from sim_node's parameters (the plant the node builds)."""
     from gen3_sim.dynamics import plant_errors_from_params
     from gen3_sim.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS
 
+    kortex = sim["limits_profile"] == "kortex_driver"
+    return {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": sim["T_m"],
+            "T_i": sim["servo_T_i"], "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
+            "gravity_compensation": sim["gravity_compensation"], "base_offset_xyz": tuple(sim["base_offset_xyz"]),
+            "base_offset_rpy": tuple(sim["base_offset_rpy"]), "plant": plant_errors_from_params(sim),
+            "velocity_limits": KORTEX_DRIVER_VELOCITY_LIMITS if kortex else None,
+            "acceleration_limits": KORTEX_DRIVER_ACCELERATION_LIMITS if kortex else None}
+
+
+def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -> WorldInputs:
     sim = sim_values(world, seed)
     if world.estimator:
         base, _ = estimated_base(track, world, seed, duration_s)
     else:
         base = BaseSamples.of_track(track)
-    kortex = sim["limits_profile"] == "kortex_driver"
-    kw = {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": sim["T_m"],
-          "T_i": sim["servo_T_i"], "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
-          "gravity_compensation": sim["gravity_compensation"], "base_offset_xyz": tuple(sim["base_offset_xyz"]),
-          "base_offset_rpy": tuple(sim["base_offset_rpy"]), "plant": plant_errors_from_params(sim),
-          "velocity_limits": KORTEX_DRIVER_VELOCITY_LIMITS if kortex else None,
-          "acceleration_limits": KORTEX_DRIVER_ACCELERATION_LIMITS if kortex else None}
-    return WorldInputs(world, seed, sim, base, kw)
+    return WorldInputs(world, seed, sim, base, plant_kwargs(sim))
 
 
 def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s: float, *, bag_path=None,

@@ -42,6 +42,17 @@ class ClosedLoopResult:
                                                 # tilt_deg) when the controller is given base_samples
 
 
+def base_state(track, t: float):
+    """The bag's true base motion at bag time t as gen3_sim's BaseState (what sim_node gives the arm)."""
+    from gen3_sim.dynamics import BaseState
+
+    from ..reference import quat_to_matrix
+
+    s = track.sample(t)
+    return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
+                     a_body=s["a_body"], dw_body=s["dw_body"])
+
+
 def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, start_offset_s: float = 0.0,
                     sim_kwargs: dict | None = None, observer_params=None, model=None,
                     trace: list | None = None, command_path=None, encoders=None,
@@ -63,14 +74,14 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     samples: a list that gets every joint state as (t, measured q, measured q̇, command stamped t_k) and, at each
     tick, ("T", t_k, true T_m): what an observer sees and what it is scored against (bench/observer_tm.py).
     """
-    from gen3_sim.dynamics import ArmOnMovingBase, BaseState
+    from gen3_sim.dynamics import ArmOnMovingBase
     from gen3_sim.model import load_gen3_model
     from uncertainty_observer.observer import ObserverParams, TimeConstantObserver
 
     t_true_next, T_true_held = 0.0, None
 
     from ..controllers import Controller
-    from ..reference import matrix_to_quat, pose_errors, quat_to_matrix
+    from ..reference import matrix_to_quat, pose_errors
 
     if not duration_s > warmup_s >= 0:
         raise ValueError(f"need duration_s > warmup_s >= 0, got {duration_s}, {warmup_s}")
@@ -97,9 +108,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     i_next = int(np.searchsorted(stamps, -1e-12))  # first sample at or after sim time 0
 
     def base_at(t):
-        s = track.sample(t + start_offset_s)
-        return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
-                         a_body=s["a_body"], dw_body=s["dw_body"])
+        return base_state(track, t + start_offset_s)
 
     def measure():
         if encoders is None:
