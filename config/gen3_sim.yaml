@@ -23,8 +23,14 @@ sim_node:
     physics_dt: 0.001
     # t_c [s]: lockstep tick; a multiple of physics_dt
     control_period: 0.01
-    # period of /joint_states [s]; a multiple of physics_dt dividing t_c
+    # period of /joint_states [s]; a multiple of physics_dt, in lockstep dividing t_c (realtime: any multiple, e.g. 0.004 for 250 Hz)
     joint_state_period: 0.001
+    # realtime: stamp of the first joint-state sample [s]; a sample between two physics steps carries the state interpolated to its stamp
+    joint_state_phase_s: 0.0
+    # realtime: each joint-state stamp jitters uniformly by +- this [s] (drawn with noise_seed, its own stream; never out of order)
+    joint_state_jitter_s: 0.0
+    # realtime: each joint-state sample is dropped (not published) with this probability (drawn with noise_seed)
+    joint_state_drop_probability: 0.0
     # nominal servo time constant per joint at q_home [s] (gain law: dynamics.py)
     T_m: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
     # slow pole of the servo's integrator [s] (> T_m); it trims steady disturbances
@@ -35,7 +41,7 @@ sim_node:
     soft_limit_time: 0.1
     # servo adds the upright, still-base gravity torque (as the real arm)
     gravity_compensation: true
-    # sim seconds without a command after which the servo brings joints to rest
+    # sim seconds without a command (of the command_interface) after which the servo brings joints to rest
     command_timeout_s: 0.1
     # base_link position in usv [m]
     base_offset_xyz: [0.0, 0.0, 0.3]
@@ -71,9 +77,23 @@ sim_node:
     accel_topic: /usv/truth/accel
     # joint velocity command input (JointState name+velocity)
     command_topic: /arm/joint_velocity_command
+    # joint_velocity: from command_topic; forward_velocity, twist, joint_trajectory: from that interface's topic below (command_topic's JointState stays lockstep's token)
+    command_interface: joint_velocity
+    # forward_velocity input (std_msgs/Float64MultiArray: 7 joint velocities [rad/s], joint_1..joint_7)
+    forward_command_topic: /forward_velocity_controller/commands
+    # twist input (geometry_msgs/TwistStamped: velocity of the end_effector_link origin [m/s] and angular velocity [rad/s], in end_effector_link axes, relative to base_link; frame_id end_effector_link or '')
+    twist_command_topic: /twist_controller/commands
+    # joint_trajectory input (trajectory_msgs/JointTrajectory: all 7 joints, positions and velocities; header.stamp = start, 0 = on arrival)
+    trajectory_command_topic: /joint_trajectory_controller/joint_trajectory
+    # twist: the robot takes the newest twist at this rate and holds it [Hz] (Kinova's high-level API: about 40 Hz)
+    twist_rate_hz: 40.0
+    # twist: lambda of the robot's conversion u = J^T (J J^T + lambda^2 I)^-1 xdot (a model: Kinova does not publish its own)
+    twist_damping: 0.01
+    # joint_trajectory: K_p [1/s] of the drive's command qdot_d + K_p (q_d - q) (a modelling choice, 1/(4 T_m): critically damped with the 50 ms lag; Kinova does not publish its position loop)
+    trajectory_position_gain: 5.0
     # joint states output
     joint_states_topic: /joint_states
-    # the joint state of each control tick again, for the controllers (they need one per tick; see README "Design decisions")
+    # the joint state of each control tick again, for the controllers (they need one per tick; see README "Design decisions"); realtime: every round(t_c / joint_state_period)-th published sample
     control_joint_states_topic: /joint_states/control_rate
     # true end-effector pose in world output
     ee_pose_topic: /arm/end_effector_pose
@@ -145,7 +165,7 @@ sim_node:
     command_jitter_s: 0.0
     # > 0: Kinova's high-level path, the robot takes the newest command every period [s] (0.025 for its 40 Hz) and holds it
     command_hold_period_s: 0.0
-    # first sample instant of that path [s]
+    # first sample instant of that path, and of the twist interface's hold [s]
     command_hold_phase_s: 0.0
     # payload on the flange the model lacks [kg] (the landing plate and mount; the Gen3 carries up to 4 kg)
     payload_mass: 0.0

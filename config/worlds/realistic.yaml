@@ -38,6 +38,16 @@ nodes:
     # velocity is the difference of consecutive positions over the 1 ms loop (~1.6e-3 rad/s RMS of quantisation).
     encoder_resolution_rad: 3.835e-6
     encoder_velocity_source: difference
+    # The joint states as ros2_control publishes them (they act in sim mode realtime only; lockstep stamps them on
+    # its ticks, its sync token). ros2_kortex's controller manager runs at 1 kHz (kortex_description
+    # arms/gen3/7dof/config/ros2_controllers.yaml: update_rate 1000) and stamps each sample with the host's clock:
+    # off the arm's cycle by a phase (assumption: any, here 0.37 ms), jittered by the kernel's timer wake-up
+    # (reasoned: ~0.1-0.2 ms on a non-real-time Linux kernel, the reason ros2_control recommends PREEMPT_RT), and now
+    # and then one is lost (reasoned: 1 in 1000, the joint_state_broadcaster's real-time publisher skips a sample
+    # while its thread is still busy with the previous one).
+    joint_state_phase_s: 0.00037
+    joint_state_jitter_s: 0.0002
+    joint_state_drop_probability: 0.001
     # -- the plant is not the model (the controllers and the observer keep the URDF's nominal model) ----------
     # Command path: Kortex's 1 kHz low-level path. A command is taken at the arm's next 1 ms cycle after an
     # Ethernet hop: reasoned 2 ms +- 0.5 ms (one cycle for transport and queueing, one for the drive's loop).

@@ -19,6 +19,8 @@ in a dropout the receiver keeps sending at its rate, with no fix (as a receiver 
 Encoder model: joint positions quantised to the resolution; velocities either the truth plus white noise, or
 the difference of consecutive quantised positions over the sample period (what a drive without a velocity sensor
 reports), plus white noise.
+Joint-state clock (real time only): when the joint states are sampled, off the physics grid (JointStateClock); the
+node interpolates the state between two physics steps to the sample's stamp and applies the encoder model to it.
 """
 from __future__ import annotations
 
@@ -208,11 +210,14 @@ class JointEncoders:
         res = self.spec.position_resolution
         return q.copy() if res <= 0 else np.round(q / res) * res
 
-    def measure(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def measure(self, q: np.ndarray, v: np.ndarray, dt_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(reported q, reported v) of the true state; ``dt_s``: the time since the previous sample when it is not
+        ``period_s`` (samples off the drive's grid: the difference is taken over the interval that was there)."""
         s = self.spec
         q_m = self.quantise(q)
         if s.velocity_source == "difference":
-            v_m = v.copy() if self._prev is None else (q_m - self._prev) / self.period_s
+            dt = self.period_s if dt_s is None else dt_s
+            v_m = v.copy() if self._prev is None else (q_m - self._prev) / dt
             self._prev = q_m
         else:
             v_m = v.copy()
@@ -231,7 +236,44 @@ class JointEncoders:
         return math.sqrt(self._sq / self._count) if self._count else 0.0
 
 
-__all__ = ["DATUM", "ImuSpec", "GnssSpec", "EncoderSpec", "HullImu", "RtkGnss", "JointEncoders", "ImuSample", "GnssSample"]
+class JointStateClock:
+    """When a real-time joint-state stream is sampled: s_i = phase + i·period + U(−jitter, jitter), in integer ns,
+    strictly increasing (a stamp that would not be after the one before it is put 1 ns after it) and >= 0; each
+    sample is dropped (measured, never published) with ``drop_probability``. What ros2_control gives: the
+    controller manager reads the state at its own rate, stamps it with the host's clock (a phase against the arm's
+    cycle, the kernel's timer jitter) and its broadcaster's real-time publisher skips a sample now and then.
+    Its own noise stream: two uniforms per sample always, so the jitter's draws do not depend on the drops'."""
+
+    def __init__(self, period_ns: int, phase_ns: int = 0, jitter_ns: int = 0, drop_probability: float = 0.0,
+                 seed: int = 0):
+        if period_ns <= 0 or phase_ns < 0 or jitter_ns < 0 or not 0.0 <= drop_probability < 1.0:
+            raise ValueError("joint-state clock: period > 0, phase and jitter >= 0, drop probability in [0, 1)")
+        self.period_ns, self.phase_ns, self.jitter_ns = int(period_ns), int(phase_ns), int(jitter_ns)
+        self.drop_probability = float(drop_probability)
+        self.rng = np.random.default_rng([int(seed), 505])
+        self.i = 0
+        self.last_ns: int | None = None  # stamp of the previous sample (dropped or not)
+        self.dropped = 0
+        self._draw()
+
+    def _draw(self):
+        u_jitter, u_drop = self.rng.random(2)
+        s = self.phase_ns + self.i * self.period_ns
+        if self.jitter_ns:
+            s += int(round((2.0 * u_jitter - 1.0) * self.jitter_ns))
+        self.next_ns = max(s, 0 if self.last_ns is None else self.last_ns + 1)
+        self.next_dropped = bool(u_drop < self.drop_probability)
+
+    def advance(self):
+        """Past the next sample: draw the one after it."""
+        self.dropped += self.next_dropped
+        self.last_ns = self.next_ns
+        self.i += 1
+        self._draw()
+
+
+__all__ = ["DATUM", "ImuSpec", "GnssSpec", "EncoderSpec", "HullImu", "RtkGnss", "JointEncoders", "ImuSample",
+           "GnssSample", "JointStateClock"]
 
 
 def hull_sensors_from_params(p: dict) -> dict:
@@ -256,6 +298,13 @@ def hull_sensors_from_params(p: dict) -> dict:
             dropouts=tuple((d[i], d[i + 1]) for i in range(0, len(d), 2) if d[i + 1] > d[i])),
             seed=p["noise_seed"])
     return sensors
+
+
+def joint_state_clock_from_params(p: dict) -> JointStateClock:
+    """sim_node's real-time joint-state stream from its parameters (lockstep has none: its stamps are the ticks')."""
+    return JointStateClock(round(p["joint_state_period"] * 1e9), round(p["joint_state_phase_s"] * 1e9),
+                           round(p["joint_state_jitter_s"] * 1e9), p["joint_state_drop_probability"],
+                           seed=p["noise_seed"])
 
 
 def encoders_from_params(p: dict, n: int = 7) -> JointEncoders:

@@ -4,6 +4,13 @@ Only ROS here (parameters, topics, timers, bookkeeping of inputs); the physics i
 Protocol: docs/interfaces.md §Lockstep. Nothing blocks in a callback: every input callback and a wall
 "pump" timer call :meth:`SimNode._pump`, which advances as many control ticks as the inputs allow (within a
 wall budget, so the executor keeps serving callbacks).
+
+Command interfaces (``command_interface``; the robot's side is gen3_sim.command_interfaces): the motion comes from
+command_topic's JointState (joint_velocity), or from a forward_command_controller array, a tool-frame twist or a
+joint trajectory. In lockstep the JointState stamped t_k stays the tick's token, and tick k also waits for the
+interface's message of tick k: a twist or trajectory stamped t_k, or the (unstamped) array equal to the token's
+velocities. In real time every message is taken when it arrives, and the joint states are sampled on their own
+clock (gen3_sim.sensors.JointStateClock), off the physics grid, with the state interpolated to each stamp.
 """
 from __future__ import annotations
 
@@ -22,11 +29,13 @@ from sensor_msgs.msg import JointState
 
 from . import node_utils as nu
 from .builtin_motion import SinusoidalBaseMotion
+from .command_interfaces import (INTERFACES, TOOL_FRAME, TrajectoryFollower, TwistDrive,
+                                 trajectory_from_points)
 from .command_path import CommandPath
 from .dynamics import ArmOnMovingBase, BaseState, plant_errors_from_params
 from .model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
                     load_gen3_model)
-from .sensors import DATUM, encoders_from_params, hull_sensors_from_params
+from .sensors import DATUM, encoders_from_params, hull_sensors_from_params, joint_state_clock_from_params
 
 NODE_NAME = "sim_node"
 P = nu.Param
@@ -61,7 +70,18 @@ PARAMS: dict[str, nu.Param] = {
     "initial_joint_positions": P(list(Q_HOME), "q at t = 0 [rad], joint_1..joint_7", nu.each(_number, 7)),
     "physics_dt": P(0.001, "physics step [s] (the Gen3's 1 kHz joint loop)", nu.positive),
     "control_period": P(0.01, "t_c [s]: lockstep tick; a multiple of physics_dt", nu.positive),
-    "joint_state_period": P(0.001, "period of /joint_states [s]; a multiple of physics_dt dividing t_c", nu.positive),
+    "joint_state_period": P(0.001, "period of /joint_states [s]; a multiple of physics_dt, in lockstep dividing t_c "
+                            "(realtime: any multiple, e.g. 0.004 for 250 Hz)", nu.positive),
+    # -- the joint states of a real Gen3 under ros2_control (realtime only; lockstep stamps them on its ticks, the
+    # sync token); figures and sources: config/worlds/realistic.yaml
+    "joint_state_phase_s": P(0.0, "realtime: stamp of the first joint-state sample [s]; a sample between two physics "
+                             "steps carries the state interpolated to its stamp", nu.non_negative),
+    "joint_state_jitter_s": P(0.0, "realtime: each joint-state stamp jitters uniformly by +- this [s] (drawn with "
+                              "noise_seed, its own stream; never out of order)", nu.non_negative),
+    "joint_state_drop_probability": P(0.0, "realtime: each joint-state sample is dropped (not published) with this "
+                                      "probability (drawn with noise_seed)",
+                                      lambda v: None if nu._is_number(v) and 0.0 <= v < 1.0
+                                      else "a probability in [0, 1)"),
     "T_m": P([0.05] * 7, "nominal servo time constant per joint at q_home [s] (gain law: dynamics.py)",
              nu.each(nu.positive, 7)),
     "servo_T_i": P(1.0, "slow pole of the servo's integrator [s] (> T_m); it trims steady disturbances",
@@ -74,7 +94,8 @@ PARAMS: dict[str, nu.Param] = {
     "command_jitter_s": P(0.0, "uniform jitter of that delay, +- [s] (<= the delay)", nu.non_negative),
     "command_hold_period_s": P(0.0, "> 0: Kinova's high-level path, the robot takes the newest command every "
                                "period [s] (0.025 for its 40 Hz) and holds it", nu.non_negative),
-    "command_hold_phase_s": P(0.0, "first sample instant of that path [s]", nu.non_negative),
+    "command_hold_phase_s": P(0.0, "first sample instant of that path, and of the twist interface's hold [s]",
+                              nu.non_negative),
     "payload_mass": P(0.0, "payload on the flange the model lacks [kg] (the landing plate and mount; the Gen3 "
                       "carries up to 4 kg)", lambda v: None if nu._is_number(v) and 0.0 <= v <= 4.0
                       else "a mass in [0, 4] kg"),
@@ -101,8 +122,27 @@ PARAMS: dict[str, nu.Param] = {
     "soft_limit_time": P(0.1, "near a position limit the command is cut to (limit - q)/soft_limit_time [s]",
                          nu.positive),
     "gravity_compensation": P(True, "servo adds the upright, still-base gravity torque (as the real arm)"),
-    "command_timeout_s": P(0.1, "sim seconds without a command after which the servo brings joints to rest",
-                           nu.positive),
+    "command_timeout_s": P(0.1, "sim seconds without a command (of the command_interface) after which the servo "
+                           "brings joints to rest", nu.positive),
+    # -- the command interface the motion is taken from (gen3_sim.command_interfaces; docs/interfaces.md)
+    "command_interface": P("joint_velocity", "joint_velocity: from command_topic; forward_velocity, twist, "
+                           "joint_trajectory: from that interface's topic below (command_topic's JointState stays "
+                           "lockstep's token)", nu.one_of(*INTERFACES)),
+    "forward_command_topic": P("/forward_velocity_controller/commands", "forward_velocity input "
+                               "(std_msgs/Float64MultiArray: 7 joint velocities [rad/s], joint_1..joint_7)"),
+    "twist_command_topic": P("/twist_controller/commands", "twist input (geometry_msgs/TwistStamped: velocity of "
+                             "the end_effector_link origin [m/s] and angular velocity [rad/s], in end_effector_link "
+                             "axes, relative to base_link; frame_id end_effector_link or '')"),
+    "trajectory_command_topic": P("/joint_trajectory_controller/joint_trajectory", "joint_trajectory input "
+                                  "(trajectory_msgs/JointTrajectory: all 7 joints, positions and velocities; "
+                                  "header.stamp = start, 0 = on arrival)"),
+    "twist_rate_hz": P(40.0, "twist: the robot takes the newest twist at this rate and holds it [Hz] (Kinova's "
+                       "high-level API: about 40 Hz)", nu.positive),
+    "twist_damping": P(0.01, "twist: lambda of the robot's conversion u = J^T (J J^T + lambda^2 I)^-1 xdot (a "
+                       "model: Kinova does not publish its own)", nu.positive),
+    "trajectory_position_gain": P(5.0, "joint_trajectory: K_p [1/s] of the drive's command qdot_d + K_p (q_d - q) "
+                                  "(a modelling choice, 1/(4 T_m): critically damped with the 50 ms lag; Kinova "
+                                  "does not publish its position loop)", nu.positive),
     "base_offset_xyz": P([0.0, 0.0, 0.3], "base_link position in usv [m]", nu.each(_number, 3)),
     "base_offset_rpy": P([0.0, 0.0, 0.0], "base_link roll, pitch, yaw in usv [rad]", nu.each(_number, 3)),
     "base_stale_s": P(0.2, "sim seconds past the newest base sample after which the base is held still (flagged)",
@@ -166,7 +206,8 @@ PARAMS: dict[str, nu.Param] = {
     "command_topic": P("/arm/joint_velocity_command", "joint velocity command input (JointState name+velocity)"),
     "joint_states_topic": P("/joint_states", "joint states output"),
     "control_joint_states_topic": P("", "if set, the joint state of each control tick is also published here (a "
-                                        "100 Hz stream for the controllers; '' = none)"),
+                                        "100 Hz stream for the controllers; realtime: every round(t_c / "
+                                        "joint_state_period)-th published sample; '' = none)"),
     "ee_pose_topic": P("/arm/end_effector_pose", "true end-effector pose in world output"),
     "true_time_constants_topic": P("/gen3_sim/true_time_constants", "true T_m output (JointState, frame 'T_m')"),
     "diagnostics_topic": P("/diagnostics", "diagnostics output"),
@@ -195,10 +236,12 @@ class SimNode(Node):
         self.tc_ns = round(p["control_period"] * 1e9)
         self.js_ns = round(p["joint_state_period"] * 1e9)
         self.cmd_timeout_ns = round(p["command_timeout_s"] * 1e9)
-        if self.tc_ns % self.dt_ns or self.tc_ns % self.js_ns or self.js_ns % self.dt_ns:
+        self.lockstep = p["mode"] == "lockstep"
+        if self.tc_ns % self.dt_ns or self.js_ns % self.dt_ns or (self.lockstep and self.tc_ns % self.js_ns):
             raise nu.ParameterError(
-                f"node '{node_name}': control_period ({p['control_period']}) must be a multiple of "
-                f"joint_state_period ({p['joint_state_period']}), itself a multiple of physics_dt ({p['physics_dt']})")
+                f"node '{node_name}': control_period ({p['control_period']}) and joint_state_period "
+                f"({p['joint_state_period']}) must be multiples of physics_dt ({p['physics_dt']}), and in lockstep "
+                f"control_period a multiple of joint_state_period")
         try:
             plant = plant_errors_from_params(p)
             kortex = p["limits_profile"] == "kortex_driver"
@@ -212,13 +255,25 @@ class SimNode(Node):
             self.path = CommandPath(p["command_delay_s"], p["command_jitter_s"], p["command_hold_period_s"],
                                     p["command_hold_phase_s"], step_ns=self.dt_ns, seed=p["plant_seed"])
             self.encoders = encoders_from_params(p, len(self.names))
+            # Real time: the joint states on their own clock, off the physics grid (lockstep: on the grid, below).
+            self.js_clock = None if self.lockstep else joint_state_clock_from_params(p)
+            self.iface = p["command_interface"]
+            self.twist_drive = self.follower = None
+            if self.iface == "twist":
+                self.twist_drive = TwistDrive(self.model, CommandPath(
+                    p["command_delay_s"], p["command_jitter_s"], 1.0 / p["twist_rate_hz"], p["command_hold_phase_s"],
+                    step_ns=self.dt_ns, seed=p["plant_seed"]), p["twist_damping"])
+            elif self.iface == "joint_trajectory":
+                # JTC on the host sends positions over the low-level path: its delay, no high-level hold.
+                self.follower = TrajectoryFollower(CommandPath(p["command_delay_s"], p["command_jitter_s"],
+                                                               step_ns=self.dt_ns, seed=p["plant_seed"]),
+                                                   p["trajectory_position_gain"])
             self.hull_sensors = hull_sensors_from_params(p)
         except ValueError as e:
             raise nu.ParameterError(f"node '{node_name}': {e}") from None
         self.builtin = None
         if p["base_motion_source"] == "builtin":
             self.builtin = SinusoidalBaseMotion(p["builtin_amplitudes"], p["builtin_periods"], p["builtin_phases"])
-        self.lockstep = p["mode"] == "lockstep"
         self.t_ns = 0  # sim time of the physics state
         self.steps = 0
         # Commands
@@ -226,6 +281,15 @@ class SimNode(Node):
         self.cmd = np.zeros(7)
         self.cmd_time_ns = None  # sim time the current command took effect
         self.last_cmd_stamp = -1
+        # The interface's messages (lockstep: by stamp, taken at their tick; forward arrays carry no stamp: queued
+        # and matched to the tick's JointState command, whose velocities as sent (URDF order) cmd_sent keeps).
+        self.iface_buf: dict[int, object] = {}
+        self.fwd_queue: list[np.ndarray] = []
+        self.cmd_sent: dict[int, np.ndarray] = {}
+        self.last_iface_stamp = -1
+        # Real-time joint states: every n-th published sample also goes to the control-rate topic.
+        self._ctl_every = max(1, round(self.tc_ns / self.js_ns))
+        self._js_published = 0
         # Base samples (complete pose+twist+accel triples)
         self.base_t: list[int] = []
         self.base_s: list[BaseState] = []
@@ -236,9 +300,15 @@ class SimNode(Node):
             "deadline_misses", "lockstep_waits", "lockstep_timeouts", "resends", "base_samples",
             "base_samples_skipped", "stale_base_steps", "command_timeout_steps", "torque_saturation_steps",
             "velocity_limit_steps", "position_limit_steps", "hard_stop_steps", "imu_samples", "gnss_samples",
-            "base_waits", "base_wait_timeouts")}
+            "base_waits", "base_wait_timeouts", "realtime_slips", "forward_commands_received", "forward_commands_rejected",
+            "forward_commands_unmatched", "twist_commands_received", "twist_commands_rejected",
+            "trajectories_received", "trajectories_rejected", "interface_late_ignored", "interface_waits",
+            "interface_wait_timeouts", "joint_state_samples_dropped")}
         self.stale_base = False
         self.command_timeout_active = False
+        from collections import deque
+
+        self._latency_ms = deque(maxlen=10000)
         self._warn_t: dict[str, float] = {}
         self._next_diag_ns = 0
         self._next_tm_ns = 0
@@ -258,6 +328,16 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(nu_diag_type(), p["diagnostics_topic"], qos)
         self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos)
         self.create_subscription(JointState, p["command_topic"], self._on_command, qos)
+        if self.iface == "forward_velocity":
+            from std_msgs.msg import Float64MultiArray
+
+            self.create_subscription(Float64MultiArray, p["forward_command_topic"], self._on_forward, qos)
+        elif self.iface == "twist":
+            self.create_subscription(TwistStamped, p["twist_command_topic"], self._on_twist, qos)
+        elif self.iface == "joint_trajectory":
+            from trajectory_msgs.msg import JointTrajectory
+
+            self.create_subscription(JointTrajectory, p["trajectory_command_topic"], self._on_trajectory, qos)
         # Hull sensors: measured from the truth as soon as the truth covers their sample time. In lockstep they are
         # published at once, ahead of the sim clock (each stamped with its release time, so a consumer that uses
         # only what is stamped <= its tick is still causal, and can tell when it has everything up to it); in real
@@ -303,15 +383,16 @@ class SimNode(Node):
             self._publish_tick(initial=True)
         self._wall_progress = time.monotonic()
         self._wall_resend = self._wall_progress
-        self._waited = self._waited_base = False
-        self._absent = {"cmd": False, "base": False}  # inputs given up on after a lockstep timeout
+        self._waited = self._waited_base = self._waited_iface = False
+        self._absent = {"cmd": False, "base": False, "iface": False}  # inputs given up on after a lockstep timeout
         if self.lockstep:
             # Callbacks drive the pump; the timer only serves re-sends and time-outs, and free-running
             # (no inputs to wait for), where it is the only driver.
             free_run = self.builtin is not None and not p["lockstep_wait_for_command"]
             self.timer = self.create_timer(0.001 if free_run else 0.01, self._pump)
         else:
-            self.timer = self.create_timer(self.tc_ns * 1e-9, self._realtime_tick)
+            self._rt_wall0 = None
+            self.timer = self.create_timer(self.dt_ns * 1e-9, self._realtime_step)
 
 
     # -- hull sensors --------------------------------------------------------------------------------
@@ -415,23 +496,119 @@ class SimNode(Node):
             return  # duplicate (a resend answered twice): ignore quietly
         self.last_cmd_stamp = stamp
         self._absent["cmd"] = False
-        lim = self.arm.vel_lim
-        if np.any(np.abs(v) > lim):
-            self.c["commands_clamped"] += 1
-            self._warn("clamp", "command beyond the joint velocity limits: clamped")
-            v = np.clip(v, -lim, lim)
+        sent = v
+        if self.iface == "joint_velocity":  # the drive's clamp acts on the motion's source (counted once)
+            v = self._clamped(v)
         if self.lockstep:
             if stamp < self.t_ns:
                 self.c["commands_late_ignored"] += 1
                 self._warn("late", f"command stamped {stamp * 1e-9:.3f}s arrived after the sim passed it")
                 return
             self.cmd_buf[stamp] = v
+            if self.iface == "forward_velocity":
+                self.cmd_sent[stamp] = sent  # the token a forward array of this tick must equal
         else:
             if self.t_ns > stamp + self.tc_ns:
                 self.c["deadline_misses"] += 1
+            self._latency_ms.append((self.t_ns - stamp) * 1e-6)  # the command's age on arrival, in sim time
             self.cmd = v
             self.cmd_time_ns = self.t_ns
-            self.path.submit(self.t_ns, v)
+            if self.iface == "joint_velocity":  # otherwise the motion comes from the interface's message
+                self.path.submit(self.t_ns, v)
+
+    def _clamped(self, v: np.ndarray) -> np.ndarray:
+        lim = self.arm.vel_lim
+        if np.any(np.abs(v) > lim):
+            self.c["commands_clamped"] += 1
+            self._warn("clamp", "command beyond the joint velocity limits: clamped")
+            v = np.clip(v, -lim, lim)
+        return v
+
+    # The interfaces' messages: each rejection is one throttled warning and a count, never an exception.
+    def _on_forward(self, msg):
+        self.c["forward_commands_received"] += 1
+        try:
+            data = list(msg.data)
+            v = np.array(data, dtype=float)
+            if v.shape != (len(self.names),):
+                self._reject_iface("forward", f"{len(data)} values; expected {len(self.names)} joint velocities "
+                                   f"[rad/s] in the order {self.names}")
+            elif not np.all(np.isfinite(v)):
+                self._reject_iface("forward", "NaN or infinite velocity")
+            else:
+                self._absent["iface"] = False  # heard again: later ticks wait for theirs
+                if self.lockstep:
+                    self.fwd_queue.append(v)
+                    if len(self.fwd_queue) > 1000:  # bounded: only unmatched ones pile up
+                        del self.fwd_queue[0]
+                        self.c["forward_commands_unmatched"] += 1
+                else:
+                    self.path.submit(self.t_ns, self._clamped(v))
+        except Exception as e:  # never crash on a message
+            self._reject_iface("forward", str(e))
+        self._pump()
+
+    def _on_twist(self, msg):
+        self.c["twist_commands_received"] += 1
+        try:
+            stamp = nu.stamp_to_ns(msg.header.stamp)
+            frame = msg.header.frame_id
+            lin, ang = msg.twist.linear, msg.twist.angular
+            tw = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z], dtype=float)
+            if frame not in ("", TOOL_FRAME):
+                self._reject_iface("twist", f"frame_id '{frame}': the twist is taken in the tool frame "
+                                   f"'{TOOL_FRAME}' (or '')")
+            elif not np.all(np.isfinite(tw)):
+                self._reject_iface("twist", "NaN or infinite velocity")
+            else:
+                self._interface_message(stamp, tw, "twist", self.twist_drive)
+        except Exception as e:  # never crash on a message
+            self._reject_iface("twist", str(e))
+        self._pump()
+
+    def _on_trajectory(self, msg):
+        self.c["trajectories_received"] += 1
+        try:
+            stamp = nu.stamp_to_ns(msg.header.stamp)
+            points = [(pt.positions, pt.velocities, nu.stamp_to_ns(pt.time_from_start)) for pt in msg.points]
+            if not points and len(msg.joint_names):
+                # An empty trajectory stops the arm where it is (joint_trajectory_controller's topic interface):
+                # a one-point trajectory at the present positions, at rest.
+                q_now = self.arm.q.copy()
+                order = {n: i for i, n in enumerate(self.names)}
+                names = [n for n in msg.joint_names if n in order]
+                points = [([float(q_now[order[n]]) for n in names], [0.0] * len(names), 0)]
+            try:
+                tr = trajectory_from_points(msg.joint_names, points, self.names, start_ns=stamp)
+            except ValueError as e:
+                self._reject_iface("trajectory", str(e))
+            else:
+                self._interface_message(stamp, tr, "trajectory", self.follower)
+        except Exception as e:  # never crash on a message
+            self._reject_iface("trajectory", str(e))
+        self._pump()
+
+    def _interface_message(self, stamp: int, content, kind: str, robot):
+        """A valid twist or trajectory: lockstep buffers it by stamp for its tick, real time hands it over now."""
+        self._absent["iface"] = False  # heard again (even late): later ticks wait for theirs
+        if not self.lockstep:
+            robot.submit(self.t_ns, content)
+            return
+        if stamp < self.last_iface_stamp:
+            return self._reject_iface(kind, f"stamp {stamp * 1e-9:.3f}s goes backwards (last "
+                                      f"{self.last_iface_stamp * 1e-9:.3f}s)")
+        if stamp == self.last_iface_stamp:
+            return  # duplicate (a resend answered twice): ignore quietly
+        self.last_iface_stamp = stamp
+        if stamp < self.t_ns:
+            self.c["interface_late_ignored"] += 1
+            self._warn("late", f"{kind} stamped {stamp * 1e-9:.3f}s arrived after the sim passed it")
+            return
+        self.iface_buf[stamp] = content
+
+    def _reject_iface(self, kind: str, why: str):
+        self.c[("trajectories" if kind == "trajectory" else f"{kind}_commands") + "_rejected"] += 1
+        self._warn(kind, f"{kind} command rejected: {why}")
 
     def _on_base(self, msg, kind: str):
         try:
@@ -541,12 +718,54 @@ class SimNode(Node):
                          a_body=lerp(a.a_body, b.a_body), dw_body=lerp(a.dw_body, b.dw_body))
 
     # -- lockstep ------------------------------------------------------------------------------------
-    def _ready(self) -> tuple[bool, bool]:
-        """(command ready, base ready) for integrating from t_k to t_{k+1}."""
-        cmd_ok = (not self.p["lockstep_wait_for_command"]) or self._absent["cmd"] or (self.t_ns in self.cmd_buf)
+    def _ready(self) -> tuple[bool, bool, bool]:
+        """(command ready, the interface's message ready, base ready) for integrating from t_k to t_{k+1}."""
+        wait = self.p["lockstep_wait_for_command"]
+        cmd_ok = (not wait) or self._absent["cmd"] or (self.t_ns in self.cmd_buf)
         base_ok = (self.builtin is not None or self._absent["base"]
                    or (bool(self.base_t) and self.base_t[-1] >= self.t_ns + self.tc_ns))
-        return cmd_ok, base_ok
+        return cmd_ok, self._interface_ready(wait), base_ok
+
+    def _interface_ready(self, wait: bool) -> bool:
+        """The tick's message of the command interface is in: stamped t_k, or (a forward array, unstamped) equal to
+        the velocities of the JointState command stamped t_k, the token that identifies it."""
+        if self.iface == "joint_velocity" or not wait or self._absent["iface"]:
+            return True
+        if self.iface != "forward_velocity":
+            return self.t_ns in self.iface_buf
+        sent = self.cmd_sent.get(self.t_ns)
+        if sent is None:  # no token to match yet: the command's own wait covers it (or it was given up on)
+            return self._absent["cmd"]
+        return any(np.array_equal(a, sent) for a in self.fwd_queue)
+
+    def _take_interface(self):
+        """Hand tick k's message of the command interface (if any) to the robot's side, at t_k."""
+        t = self.t_ns
+        if self.iface == "forward_velocity":
+            sent = self.cmd_sent.pop(t, None)
+            for s in [s for s in self.cmd_sent if s < t]:
+                del self.cmd_sent[s]
+            q = self.fwd_queue
+            i = next((i for i, a in enumerate(q) if np.array_equal(a, sent)), None) if sent is not None else None
+            if i is not None:  # those ahead of the tick's own array match no token: a resend's duplicates
+                self.c["forward_commands_unmatched"] += i
+            elif q:
+                i = len(q) - 1  # not gated: the newest one, as it would be taken on arrival
+            else:
+                return
+            v = q[i]
+            del q[:i + 1]
+            self.path.submit(t, self._clamped(v))
+            return
+        msg = self.iface_buf.pop(t, None)
+        for s in [s for s in self.iface_buf if s < t]:
+            del self.iface_buf[s]
+        if msg is None:
+            return
+        if self.iface == "twist":
+            self.twist_drive.submit(t, msg)
+        else:
+            self.follower.submit(t, msg)
 
     def _pump(self):
         if not self.lockstep or self.done:
@@ -555,15 +774,18 @@ class SimNode(Node):
             return
         budget_end = time.monotonic() + 0.02
         while not self.done:
-            cmd_ok, base_ok = self._ready()
+            cmd_ok, iface_ok, base_ok = self._ready()
             now = time.monotonic()
-            if not (cmd_ok and base_ok):
+            if not (cmd_ok and iface_ok and base_ok):
                 if not self._waited:
                     self._waited = True
                     self.c["lockstep_waits"] += 1
                 if cmd_ok and not base_ok and not self._waited_base:
                     self._waited_base = True  # the command is in but the base motion is not (once per tick)
                     self.c["base_waits"] += 1
+                if cmd_ok and not iface_ok and not self._waited_iface:
+                    self._waited_iface = True  # the JointState token is in but the interface's message is not
+                    self.c["interface_waits"] += 1
                 # Before the first command the other processes may still be importing (seconds on a busy
                 # machine): tick 0 waits the longer start-up timeout, so start-up never changes a result.
                 limit = (self.p["lockstep_startup_timeout_s"] if self.cmd_time_ns is None
@@ -571,9 +793,12 @@ class SimNode(Node):
                 if now - self._wall_progress >= limit:
                     self.c["lockstep_timeouts"] += 1
                     self.c["base_wait_timeouts"] += not base_ok
-                    what = ("command" if not cmd_ok else "") + (" base motion" if not base_ok else "")
+                    self.c["interface_wait_timeouts"] += not iface_ok
+                    what = (("command" if not cmd_ok else "") + (f" {self.iface} message" if not iface_ok else "")
+                            + (" base motion" if not base_ok else ""))
                     # Declared absent until it is heard again: later ticks do not wait the timeout each.
                     self._absent["cmd"] |= not cmd_ok
+                    self._absent["iface"] |= not iface_ok
                     self._absent["base"] |= not base_ok
                     self._warn("timeout", f"lockstep: no {what.strip()} for tick {self.t_ns * 1e-9:.3f}s after "
                                f"{limit}s wall; proceeding without it")
@@ -594,9 +819,12 @@ class SimNode(Node):
             if cmd is not None:
                 self.cmd = cmd
                 self.cmd_time_ns = self.t_ns
-                self.path.submit(self.t_ns, cmd)
+                if self.iface == "joint_velocity":
+                    self.path.submit(self.t_ns, cmd)
+            if self.iface != "joint_velocity":
+                self._take_interface()
             self.advance_tick()
-            self._waited = self._waited_base = False
+            self._waited = self._waited_base = self._waited_iface = False
             self._wall_progress = self._wall_resend = time.monotonic()
             if time.monotonic() > budget_end:
                 return
@@ -623,39 +851,72 @@ class SimNode(Node):
         self._publish_tick(initial=True)
         return False  # tick 0 is out; the next call integrates
 
-    def _realtime_tick(self):
-        if not self.done and self._start_when_matched():
-            self.advance_tick()
-
     # -- physics and outputs -------------------------------------------------------------------------
     def advance_tick(self):
         """Integrate one control period with the current command, publishing the joint states on the way."""
-        n_steps = self.tc_ns // self.dt_ns
-        for _ in range(n_steps):
-            # The command the drive acts on (after the command path); none yet, or none for command_timeout_s:
-            # the servo brings the joints to rest.
+        for _ in range(self.tc_ns // self.dt_ns):
+            self._physics_step()
+        self._end_of_tick()
+
+    def _realtime_step(self):
+        """Real time: the physics steps that the wall clock has reached since tick 0 (1 kHz, as the arm's own
+        loop), so a command takes effect at the arm's next 1 ms cycle after it arrives, not at the next control
+        period; the tick's outputs (and /clock) at each multiple of t_c. A sim that fell more than 0.1 s behind
+        the wall clock (a starved CPU) slips instead of racing to catch up (counted)."""
+        if self.done or not self._start_when_matched():
+            return
+        now = time.monotonic()
+        if self._rt_wall0 is None:
+            self._rt_wall0 = now - self.t_ns * 1e-9
+        behind = int((now - self._rt_wall0) * 1e9) - self.t_ns
+        if behind > 100_000_000:
+            self.c["realtime_slips"] += 1
+            self._rt_wall0 += (behind - 100_000_000) * 1e-9
+            behind = 100_000_000
+        for _ in range(min(behind // self.dt_ns, 20)):
+            self._physics_step()
+            if self.t_ns % self.tc_ns == 0:
+                self._end_of_tick()
+                if self.done:
+                    return
+
+    def _physics_step(self):
+        """One physics step with the command the drive acts on, and the joint states due in it."""
+        # The command the drive acts on (after the command path); none yet, or none for command_timeout_s:
+        # the servo brings the joints to rest.
+        if self.iface in ("joint_velocity", "forward_velocity"):
             v_path, t_eff = self.path.at(self.t_ns)
-            timed_out = t_eff is None or self.t_ns - t_eff > self.cmd_timeout_ns
-            v_cmd = np.zeros(7) if timed_out else v_path
-            self.command_timeout_active = timed_out
-            base = self.base_at(self.t_ns)
-            info = self.arm.step(v_cmd, base)
-            self.t_ns += self.dt_ns
-            self.steps += 1
-            if self._sensor_queue and not self.lockstep:
-                self._publish_sensors(self.t_ns)
-            c = self.c
-            c["command_timeout_steps"] += timed_out
-            c["stale_base_steps"] += self.stale_base
-            c["torque_saturation_steps"] += bool(info.torque_saturated.any())
-            c["velocity_limit_steps"] += bool(info.velocity_clamped.any())
-            c["position_limit_steps"] += bool(info.position_clamped.any())
-            c["hard_stop_steps"] += bool(info.hard_stop.any())
-            if self.t_ns % self.js_ns == 0 and self.t_ns % self.tc_ns != 0:
-                # One message per step, not a burst per period: a burst saved CPU, but a reader that lags then
-                # overflows Fast DDS's shared-memory queue, and the lost samples come back only with the next
-                # heartbeat, seconds later (a recording lost the sim's topics that way).
-                self._publish_js()
+        elif self.iface == "twist":  # the robot's own conversion, with the joint positions of this cycle
+            v_path, t_eff = self.twist_drive.velocity(self.t_ns, self.arm.q)
+        else:
+            v_path, t_eff = self.follower.velocity(self.t_ns, self.arm.q)
+        timed_out = t_eff is None or self.t_ns - t_eff > self.cmd_timeout_ns
+        # (v_path None with an effect time: a trajectory has arrived but has not started; the arm waits.)
+        v_cmd = np.zeros(7) if timed_out or v_path is None else v_path
+        self.command_timeout_active = timed_out
+        base = self.base_at(self.t_ns)
+        q0, v0 = self.arm.q, self.arm.v  # step() replaces the arrays: these stay the state before it
+        info = self.arm.step(v_cmd, base)
+        self.t_ns += self.dt_ns
+        self.steps += 1
+        if self._sensor_queue and not self.lockstep:
+            self._publish_sensors(self.t_ns)
+        if self.js_clock is not None:
+            self._sample_joint_states(q0, v0)
+        c = self.c
+        c["command_timeout_steps"] += timed_out
+        c["stale_base_steps"] += self.stale_base
+        c["torque_saturation_steps"] += bool(info.torque_saturated.any())
+        c["velocity_limit_steps"] += bool(info.velocity_clamped.any())
+        c["position_limit_steps"] += bool(info.position_clamped.any())
+        c["hard_stop_steps"] += bool(info.hard_stop.any())
+        if self.js_clock is None and self.t_ns % self.js_ns == 0 and self.t_ns % self.tc_ns != 0:
+            # One message per step, not a burst per period: a burst saved CPU, but a reader that lags then
+            # overflows Fast DDS's shared-memory queue, and the lost samples come back only with the next
+            # heartbeat, seconds later (a recording lost the sim's topics that way).
+            self._publish_js()
+
+    def _end_of_tick(self):
         if self.stale_base:
             self._warn("stale", f"base motion stale at {self.t_ns * 1e-9:.3f}s: holding the base still")
         self._publish_tick()
@@ -692,10 +953,46 @@ class SimNode(Node):
         self.pub_js.publish(m)
         self._last_js = m  # the resend publishes the newest state: this object, as last filled
 
+    def _sample_joint_states(self, q0=None, v0=None):
+        """Real time: publish the joint-state samples stamped in (t - dt, t] (q0, v0: the state at t - dt; None:
+        at t = 0, the samples stamped 0). A sample between two steps carries the state interpolated linearly to its
+        stamp, its measurement time; every n-th published one also goes to the control-rate topic."""
+        clk, t1 = self.js_clock, self.t_ns
+        while clk.next_ns <= t1:
+            s = clk.next_ns
+            q1, v1 = self.arm.q, self.arm.v
+            if s == t1 or q0 is None:
+                q, v = q1, v1
+            else:
+                f = (s - (t1 - self.dt_ns)) / self.dt_ns
+                q, v = q0 + f * (q1 - q0), v0 + f * (v1 - v0)
+            # The drive's difference velocity is over the interval since the sample before (off-grid: not the
+            # nominal period); the encoders measure a dropped sample too (the broadcaster drops it, not them).
+            gap = None if clk.last_ns is None or s - clk.last_ns == self.js_ns else (s - clk.last_ns) * 1e-9
+            q, v = self.encoders.measure(q, v, gap)
+            dropped = clk.next_dropped
+            clk.advance()
+            if dropped:
+                self.c["joint_state_samples_dropped"] += 1
+                continue
+            m = self._js_msg
+            st = m.header.stamp
+            st.sec, st.nanosec = divmod(s, 1_000_000_000)
+            m.position, m.velocity = array.array("d", q.tobytes()), array.array("d", v.tobytes())
+            m.effort = array.array("d", self.arm.last_tau.tobytes())
+            self.pub_js.publish(m)
+            self._last_js = m
+            if self.pub_js_ctl is not None and self._js_published % self._ctl_every == 0:
+                self.pub_js_ctl.publish(m)
+            self._js_published += 1
+
     def _publish_tick(self, initial=False):
-        self._publish_js()
-        if self.pub_js_ctl is not None:
-            self.pub_js_ctl.publish(self._js_msg)
+        if self.js_clock is None:
+            self._publish_js()
+            if self.pub_js_ctl is not None:
+                self.pub_js_ctl.publish(self._js_msg)
+        elif initial:
+            self._sample_joint_states()
         stamp = nu.ns_to_stamp(self.t_ns)
         base = self.base_at(self.t_ns)
         p, R = self.arm.ee_pose_world(base)
@@ -731,6 +1028,11 @@ class SimNode(Node):
         vals["friction"] = self.arm.plant.friction
         vals["limits_profile"] = p["limits_profile"]
         vals["command_timeout_active"] = self.command_timeout_active
+        if self._latency_ms:  # real time: how late the commands came (p50, p99 of the last 10000)
+            lat = np.asarray(self._latency_ms)
+            vals["command_latency_ms_p50"] = float(np.percentile(lat, 50))
+            vals["command_latency_ms_p99"] = float(np.percentile(lat, 99))
+        vals["command_interface"] = self.iface
         return vals
 
     def _publish_diag(self):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gen3_sim.dynamics import BaseState, rpy_matrix
-from gen3_sim.sensors import EncoderSpec, GnssSpec, HullImu, ImuSpec, JointEncoders, RtkGnss
+from gen3_sim.sensors import EncoderSpec, GnssSpec, HullImu, ImuSpec, JointEncoders, JointStateClock, RtkGnss
 
 G = 9.81
 
@@ -119,3 +119,40 @@ def test_bad_specs_are_refused():
         GnssSpec(latency_s=-0.01)
     with pytest.raises(ValueError, match="velocity_source"):
         EncoderSpec(velocity_source="filtered")
+
+
+def _stamps(clock, n):
+    out = []
+    for _ in range(n):
+        out.append((clock.next_ns, clock.next_dropped))
+        clock.advance()
+    return np.array([s for s, _ in out]), np.array([d for _, d in out])
+
+
+def test_joint_state_clock_phase_jitter_order_and_drops():
+    n, period, phase, jitter, p = 100_000, 1_000_000, 370_000, 200_000, 0.01
+    stamps, dropped = _stamps(JointStateClock(period, phase, jitter, p, seed=3), n)
+    off = stamps - (phase + np.arange(n) * period)
+    assert np.all(np.abs(off) <= jitter) and np.all(np.diff(stamps) > 0)
+    assert np.all(stamps % period != 0)  # off the 1 ms physics grid: the phase exceeds the jitter
+    assert off.mean() == pytest.approx(0.0, abs=0.02 * jitter)
+    assert off.std() == pytest.approx(jitter / math.sqrt(3), rel=0.02)  # uniform over +- jitter
+    assert dropped.mean() == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / n))
+    # Its own stream: the drops do not change a stamp, and nothing else draws from it.
+    again, none = _stamps(JointStateClock(period, phase, jitter, 0.0, seed=3), n)
+    assert np.array_equal(again, stamps) and not none.any()
+    # The defaults are the physics grid itself.
+    grid, _ = _stamps(JointStateClock(period), 100)
+    assert np.array_equal(grid, np.arange(100) * period)
+
+
+def test_joint_state_clock_never_goes_backwards_and_never_below_zero():
+    stamps, _ = _stamps(JointStateClock(1_000_000, 0, 900_000, 0.0, seed=1), 20_000)
+    assert stamps[0] >= 0 and np.all(np.diff(stamps) > 0)
+
+
+def test_difference_velocity_over_an_off_grid_interval():
+    enc = JointEncoders(EncoderSpec(velocity_source="difference"), n=1, period_s=0.001)
+    enc.measure(np.array([0.0]), np.array([0.5]))
+    _, v = enc.measure(np.array([0.0006]), np.array([0.5]), dt_s=0.0012)  # 1.2 ms after the sample before
+    assert v[0] == pytest.approx(0.5)

@@ -235,3 +235,85 @@ def test_config_file_matches_table():
     values = yaml.safe_load(cfg.read_text())["sim_node"]["ros__parameters"]
     assert set(values) == set(PARAMS)
     nu.check_params_file(str(cfg), "sim_node", PARAMS)
+
+
+def test_realtime_joint_states_off_the_grid_with_phase_jitter_drops_and_interpolated_states():
+    phase, jitter, p_drop = 370_000, 200_000, 0.05
+    sim = SimNode({"mode": "realtime", "base_motion_source": "builtin", "duration_s": 0.6, "command_timeout_s": 1.0,
+                   "joint_state_phase_s": phase * 1e-9, "joint_state_jitter_s": jitter * 1e-9,
+                   "joint_state_drop_probability": p_drop, "lockstep_min_subscribers": 2,
+                   "control_joint_states_topic": "/joint_states/control_rate"})
+    states = [(0, sim.arm.q.copy(), sim.arm.v.copy())]  # (t, q, v) after each physics step
+    step = sim.arm.step
+
+    def recorded(v_cmd, base):
+        info = step(v_cmd, base)
+        states.append((sim.t_ns + sim.dt_ns, sim.arm.q.copy(), sim.arm.v.copy()))
+        return info
+
+    sim.arm.step = recorded
+    d = Dummy(sim.names, answer=False)
+    ctl = []
+    d.node.create_subscription(JointState, "/joint_states/control_rate",
+                               lambda m: ctl.append(nu.stamp_to_ns(m.header.stamp)), nu.reliable_qos())
+    moving = []
+
+    def start_moving():  # realtime takes a command when it arrives; it keeps the arm moving (timeout 1 s)
+        if d.js and not moving:
+            moving.append(True)
+            d.send(d.js[0][0], [0.2, -0.1, 0.3, 0.0, 0.2, 0.0, -0.3])
+        return sim.done
+
+    # The samples the clock (its own stream of noise_seed) publishes up to the end
+    from gen3_sim.sensors import JointStateClock
+
+    clock, want = JointStateClock(1_000_000, phase, jitter, p_drop, seed=0), []
+    while clock.next_ns <= 600_000_000:
+        if not clock.next_dropped:
+            want.append(clock.next_ns)
+        clock.advance()
+    try:
+        assert spin([sim, d.node], lambda: start_moving() and d.js[-1][0] >= want[-1]
+                    and len(ctl) >= len(want[::10]))
+    finally:
+        sim.destroy_node()
+        d.node.destroy_node()
+    stamps = np.array([s for s, _, _ in d.js])
+    assert len(stamps) > 400 and np.all(np.diff(stamps) > 0)  # strictly increasing (no resends in real time)
+    assert np.all(stamps % 1_000_000 != 0)  # off the 1 ms physics grid
+    i = np.round((stamps - phase) / 1_000_000)
+    assert np.all(np.abs(stamps - phase - i * 1_000_000) <= jitter)  # within the jitter of phase + i ms
+    assert list(stamps) == want  # the gaps are the clock's drops, none lost in transport
+    assert 0.3 * p_drop * 600 < sim.c["joint_state_samples_dropped"] == clock.dropped < 2.5 * p_drop * 600
+    assert ctl == list(stamps[::10])  # every 10th published sample (t_c / joint_state_period = 10)
+    t = np.array([s for s, _, _ in states])
+    moved = 0
+    for s, q, v in d.js:
+        k = int(np.searchsorted(t, s)) - 1  # t[k] < s < t[k + 1]
+        f = (s - t[k]) / (t[k + 1] - t[k])
+        assert np.allclose(q, states[k][1] + f * (states[k + 1][1] - states[k][1]), rtol=0, atol=1e-12)
+        assert np.allclose(v, states[k][2] + f * (states[k + 1][2] - states[k][2]), rtol=0, atol=1e-12)
+        moved += not np.allclose(q, states[k][1], atol=1e-7)
+    assert moved > 300  # the samples do lie between two different states
+
+
+def test_joint_state_period_off_the_tick_only_in_realtime():
+    sim = SimNode({"mode": "realtime", "base_motion_source": "builtin", "joint_state_period": 0.004})
+    try:
+        assert sim._ctl_every == 2  # round(10 / 4)
+    finally:
+        sim.destroy_node()
+    with pytest.raises(nu.ParameterError, match="joint_state_period"):
+        SimNode({"base_motion_source": "builtin", "joint_state_period": 0.004})
+    with pytest.raises(nu.ParameterError, match="physics_dt"):
+        SimNode({"mode": "realtime", "base_motion_source": "builtin", "joint_state_period": 0.0015})
+
+
+def test_lockstep_ignores_the_real_time_joint_state_clock():
+    ov = {"noise_position_std": 1e-4, "noise_seed": 7}
+    a = run_lockstep(ov, seconds=0.1)
+    b = run_lockstep({**ov, "joint_state_phase_s": 0.00037, "joint_state_jitter_s": 0.0002,
+                      "joint_state_drop_probability": 0.5}, seconds=0.1)
+    ta, tb = _trajectory(a[2]), _trajectory(b[2])
+    assert np.array_equal(ta, tb) and list(ta[:, 0]) == [k * 1_000_000 for k in range(101)]
+    assert b[3]["joint_state_samples_dropped"] == 0
