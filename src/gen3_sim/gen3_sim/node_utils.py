@@ -28,11 +28,27 @@ class Param:
 
     ``check`` returns None when the value is good, else a phrase saying what is expected
     (e.g. "a number > 0"). The type is the default's type (int accepted where float is expected).
+    ``range`` (lo, hi), inclusive, goes into the descriptor (FloatingPointRange / IntegerRange) of a scalar, so
+    that tools show it and rclpy refuses a value outside it; the check enforces it too (also in YAML files).
+    ``dynamic``: the node applies a change at run time (its on-set callback); every other parameter is declared
+    read-only, so `ros2 param set` is refused with that reason instead of accepted and ignored.
     """
 
     default: Any
     description: str
     check: Callable[[Any], str | None] | None = None
+    range: tuple | None = None
+    dynamic: bool = False
+
+    def problem(self, value) -> str | None:
+        """What is wrong with a (type-coerced) value: the check's phrase or the range; None if good."""
+        if self.check is not None:
+            bad = self.check(value)
+            if bad:
+                return bad
+        if self.range is not None and _is_number(value) and not self.range[0] <= value <= self.range[1]:
+            return f"a value in [{self.range[0]}, {self.range[1]}]"
+        return None
 
 
 def positive(v) -> str | None:
@@ -120,10 +136,9 @@ def validate(spec: dict[str, Param], values: dict[str, Any], origin: str) -> dic
         if name not in values:
             continue
         v = _coerce(name, p.default, values[name], origin)
-        if p.check is not None:
-            bad = p.check(v)
-            if bad:
-                raise ParameterError(f"{origin}: parameter '{name}' is {values[name]!r}; expected {bad}")
+        bad = p.problem(v)
+        if bad:
+            raise ParameterError(f"{origin}: parameter '{name}' is {values[name]!r}; expected {bad}")
         out[name] = v
     return out
 
@@ -187,16 +202,55 @@ def check_params_files(paths: Sequence[str], node_name: str, spec: dict[str, Par
         raise ParameterError(f"{where or paths[-1]} [{node_name}]: {e}") from None
 
 
+def descriptor(p: Param):
+    """The ParameterDescriptor of a Param: description, range, read-only unless dynamic."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    d = ParameterDescriptor(description=p.description + ("" if p.dynamic else " (read-only at run time)"),
+                            read_only=not p.dynamic)
+    if p.range is not None and _is_number(p.default) and not isinstance(p.default, bool):
+        lo, hi = p.range
+        if isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
 def declare(node, spec: dict[str, Param]) -> dict[str, Any]:
-    """Declare every parameter of ``spec`` on ``node`` (with its description) and return the checked values."""
-    from rcl_interfaces.msg import ParameterDescriptor
+    """Declare every parameter of ``spec`` on ``node`` (description, range, read-only) and return the checked
+    values. A value outside its range is reported as a ParameterError, as any other bad value."""
+    from rclpy.exceptions import InvalidParameterValueException
 
     values = {}
     for name, p in spec.items():
         default = list(p.default) if isinstance(p.default, tuple) else p.default
-        node.declare_parameter(name, default, ParameterDescriptor(description=p.description))
+        try:
+            node.declare_parameter(name, default, descriptor(p))
+        except InvalidParameterValueException:
+            got = getattr(node, "_parameter_overrides", {}).get(name)  # what the files or command line gave
+            shown = got.value if got is not None else "out of range"
+            raise ParameterError(f"node '{node.get_name()}': parameter '{name}' is {shown!r}; expected "
+                                 f"{p.problem(shown) or 'a value in its range'}") from None
         values[name] = node.get_parameter(name).value
     return validate(spec, values, f"node '{node.get_name()}'")
+
+
+def check_update(spec: dict[str, Param], name: str, value, origin: str):
+    """A run-time change of one parameter, type-coerced and checked: (value, None) or (None, the reason)."""
+    p = spec.get(name)
+    if p is None:
+        return None, f"unknown parameter '{name}'"
+    if not isinstance(value, (str, bytes, list, tuple)) and hasattr(value, "__len__"):
+        value = list(value)  # a parameter service hands arrays as array('d') / numpy arrays
+    try:
+        v = _coerce(name, p.default, value, origin)
+    except ParameterError as e:
+        return None, str(e)
+    bad = p.problem(v)
+    if bad:
+        return None, f"{origin}: parameter '{name}' is {value!r}; expected {bad}"
+    return v, None
 
 
 # --------------------------------------------------------------------------------------------
