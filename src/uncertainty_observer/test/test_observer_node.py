@@ -156,3 +156,130 @@ def test_independent_mode_has_no_inertia():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+# -- joint states as a robot gives them: any rate, any phase, jitter, gaps ---------------------------------------
+T_TRUE = [0.04, 0.05, 0.06, 0.07, 0.05, 0.08, 0.06]
+
+
+def lag_data(rate_hz, seconds=6.0, seed=0, jitter_s=2e-4, drop=0.01):
+    """Commands on the 10 ms ticks and the joint states of first-order lags (T_TRUE) sampled off the grid:
+    a random phase, uniform jitter and dropped samples. Returns (commands [(ns, u)], samples [(ns, q, v)])."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    T = np.array(T_TRUE)
+    n_ticks = int(seconds / 0.01)
+    t_tick = np.arange(n_ticks) * 0.01
+    phase = rng.uniform(0, 2 * np.pi, 7)
+    u = 0.1 * np.sin(2 * np.pi * 0.5 * t_tick[:, None] + phase) + 0.02 * rng.standard_normal((n_ticks, 7))
+    period = 1.0 / rate_hz
+    s = rng.uniform(0, period) + np.arange(int(seconds * rate_hz) - 1) * period
+    s = np.sort(s + rng.uniform(-jitter_s, jitter_s, s.size))
+    s = s[(s > 0.0005) & (rng.uniform(size=s.size) >= drop)]
+    # exact lag response: state at each tick, then within the tick from it
+    v_tick, q_tick = np.zeros((n_ticks, 7)), np.zeros((n_ticks, 7))
+    v, q = np.zeros(7), np.zeros(7)
+    for k in range(n_ticks):
+        v_tick[k], q_tick[k] = v, q
+        a = np.exp(-0.01 / T)
+        q = q + u[k] * 0.01 + (v - u[k]) * T * (1 - a)
+        v = u[k] + (v - u[k]) * a
+    samples = []
+    for t in s:
+        k = min(int(t / 0.01), n_ticks - 1)
+        dt = t - t_tick[k]
+        a = np.exp(-dt / T)
+        samples.append((int(round(t * 1e9)), q_tick[k] + u[k] * dt + (v_tick[k] - u[k]) * T * (1 - a),
+                        u[k] + (v_tick[k] - u[k]) * a))
+    commands = [(int(round(t_tick[k] * 1e9)), u[k]) for k in range(n_ticks)]
+    return commands, samples
+
+
+def _js(ns, q, v):
+    m = JointState()
+    m.header.stamp = ns_to_stamp(ns)
+    m.name = list(JOINTS)
+    m.position = [float(x) for x in q]
+    m.velocity = [float(x) for x in v]
+    return m
+
+
+def _feed(ex, obs, pubs, events):
+    """Publish (ns, kind, msg) events in stamp order, each taken by the observer before the next goes out (the
+    order a robot's topics arrive in; lockstep's protocol too)."""
+    key = {"js": "joint_states", "cmd": "commands"}
+    for _, kind, m in events:
+        before = obs.count[key[kind]] if kind in key else None
+        pubs[kind].publish(m)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.001)
+            if before is None or obs.count[key[kind]] > before:
+                break
+
+
+@pytest.mark.parametrize("rate_hz", [250, 500, 1000])
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_off_grid_jittered_joint_states_are_paired_and_T_m_is_found(rate_hz, mode):
+    """Joint states at 250 Hz - 1 kHz with a random phase, jitter and gaps: the observer pairs each with the
+    command in force at its stamp, publishes once per control period (lockstep: at every tick; realtime: on its
+    timer of ROS time, here /clock) and finds T_m within 20 % from 500 Hz on (at 250 Hz it holds the nominal
+    one and says why)."""
+    import numpy as np
+    from rosgraph_msgs.msg import Clock
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    params = [Parameter("mode", value=mode), Parameter("diagnostics_period_s", value=0.5)]
+    if mode == "realtime":
+        params.append(Parameter("use_sim_time", value=True))
+    obs = ObserverNode(context=ctx, parameter_overrides=params)
+    peer = rclpy.create_node("observer_rate_peer", context=ctx)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(obs)
+    ex.add_node(peer)
+    try:
+        got = []
+        peer.create_subscription(JointState, "/uncertainty_observer/time_constants", got.append, reliable_qos())
+        pubs = {"js": peer.create_publisher(JointState, "/joint_states", reliable_qos()),
+                "cmd": peer.create_publisher(JointState, "/arm/joint_velocity_command", reliable_qos()),
+                "clock": peer.create_publisher(Clock, "/clock", reliable_qos())}
+        end = time.monotonic() + 10
+        while time.monotonic() < end and not (pubs["js"].get_subscription_count() and pubs["cmd"].get_subscription_count()
+                                              and obs.pub.get_subscription_count()
+                                              and (mode == "lockstep" or pubs["clock"].get_subscription_count())):
+            ex.spin_once(timeout_sec=0.02)
+        commands, samples = lag_data(rate_hz, seed=rate_hz)
+        ev = [(ns, "js", _js(ns, q, v)) for ns, q, v in samples]
+        # a command goes out just after its tick (computed from the joint state there): sorts after a sample
+        # stamped on the tick itself
+        ev += [(ns + 1, "cmd", _js(ns, [0.0] * 7, u)) for ns, u in commands]
+        if mode == "realtime":
+            ev += [(ns + 2, "clock", Clock(clock=ns_to_stamp(ns))) for ns in range(0, samples[-1][0], MS)]
+        ev.sort(key=lambda e: e[0])
+        _feed(ex, obs, pubs, ev)
+        n_periods = samples[-1][0] // (10 * MS)
+        end = time.monotonic() + 20
+        while time.monotonic() < end and len(got) < n_periods - 2:
+            ex.spin_once(timeout_sec=0.02)
+        stamps = [stamp_to_ns(m.header.stamp) for m in got]
+        assert n_periods - 3 <= len(got) <= n_periods + 2
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        if mode == "lockstep":
+            assert all(s % (10 * MS) == 0 for s in stamps)  # the ticks, though no sample sits on them
+        assert obs.count["stale_commands"] <= 2
+        T = np.array(got[-1].position)
+        if rate_hz < 500:
+            # 4-5 samples per switch window: too few for the tick fit, which says so and holds the nominal T_m
+            assert np.all(T == 0.05)
+            assert obs.obs.counters.ticks_short > 0.9 * obs.obs.counters.switches
+            obs._diagnostics(samples[-1][0])
+        else:
+            err = np.abs(T / np.array(T_TRUE) - 1.0)
+            assert np.all(err <= 0.20), (rate_hz, mode, T, err)
+    finally:
+        ex.shutdown()
+        obs.destroy_node()
+        peer.destroy_node()
+        rclpy.shutdown(context=ctx)

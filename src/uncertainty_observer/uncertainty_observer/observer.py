@@ -480,6 +480,9 @@ class TimeConstantObserver:
             np.cumsum(0.5 * (Vall[1:] + Vall[:-1]) * np.diff(tw)[:, None], axis=0, out=Call[1:])
             samples = [x for x, k in zip(samples, keep) if k]
             tw, C = tw[keep], Call[keep]
+        # The window's model has 4 parameters per joint (a quadratic and the kink): 7 samples, 3 on each side, for a
+        # fit with residual degrees of freedom. Within t_c = 10 ms that takes joint states at >= 500 Hz (1 kHz
+        # gives ~18); at 250 Hz every window is short and T_m stays nominal (the node's diagnostics say why).
         if tw.size < 7 or np.sum(tw < t_sw - 1e-9) < 3 or np.sum(tw > t_sw + 1e-9) < 3:
             self.counters.ticks_short += 1
             return

@@ -1,13 +1,20 @@
 """ROS wrapper of the T_m observer: /joint_states + /arm/joint_velocity_command -> /uncertainty_observer/time_constants.
 
-Only ROS here (parameters, topics, buffering for the lockstep rule); the estimation is observer.py.
-Lockstep rule (docs/interfaces.md §Lockstep 3): joint states are processed in stamp order, a joint state
-stamped in (t_k, t_{k+1}] after the command stamped t_k has been handed to the estimator, so joint states wait
-in a bounded buffer until that command arrives. If it does not come within ``command_timeout_s`` of *sim time*
-(measured by newer joint states) or a newer command shows it never will, the estimator goes on without it (the
-drive holds the last command; no switch, so nothing is fitted there; counted as stale). On every joint state
-stamped on a control tick the estimate is published stamped with it (t = 0 included: nominal T_m):
-position = T_m [s], velocity = its standard deviation [s] (T_max while nothing is known), effort = κ1 of eq. (4).
+Only ROS here (parameters, topics, buffering, when to publish); the estimation is observer.py.
+Pairing (both modes): joint states are processed in stamp order, each after every command stamped before it has
+been handed to the estimator, which holds the latest one (zero-order hold; the command's own transport delay is
+the estimator's command_delay_s). A command stamped exactly at a sample was computed from it, so it cannot
+have acted there. Joint states wait in a bounded buffer for those commands:
+* realtime: until a command stamped at or after the sample has arrived (each topic is in order, so then every
+  earlier one is in), or ``command_timeout_s`` of ROS time has passed (the last one is held: counted as stale).
+  Joint states may come at any rate and phase. A timer at t_c on ROS time (wall, or /clock with use_sim_time)
+  publishes the estimate once per control period, stamped with that time.
+* lockstep (docs/interfaces.md §Lockstep 3): commands come exactly at the ticks t_k, so a joint state stamped in
+  (t_k, t_{k+1}] needs the one stamped t_k; if it does not come within ``command_timeout_s`` of sim time (measured
+  by newer joint states) or a newer command shows it never will, the last one is held (stale). The estimate of
+  tick t_k is published stamped t_k once every joint state up to t_k is in: at the one stamped t_k, or, off the
+  grid, before the first one after it (t = 0 included: nominal T_m).
+Message: position = T_m [s], velocity = its standard deviation [s] (T_max while nothing is known), effort = κ1.
 Pose (``decouple_with_model``, default true): the joint positions of /joint_states feed M(q) of the shared
 Gen3 model (the nominal one the controllers use, armature included) into the tick fit (observer.py).
 """
@@ -82,7 +89,10 @@ PARAMS = {
     "output_topic": Param("/uncertainty_observer/time_constants",
                           "estimate: JointState, frame_id T_m, position = T_m, velocity = its std, effort = κ1"),
     "diagnostics_topic": Param("/diagnostics", "diagnostic_msgs/DiagnosticArray"),
-    "t_c": Param(_D.t_c, "control period [s]: estimates are published on multiples of it", positive),
+    "mode": Param("lockstep", "lockstep: publish the estimate of each tick t_k once the joint states up to it are "
+                  "in (deterministic); realtime: a timer publishes once per t_c of ROS time, whatever the stamps",
+                  _one_of(("lockstep", "realtime"))),
+    "t_c": Param(_D.t_c, "control period [s]: one estimate per period", positive),
     "estimator": Param(_D.estimator, "T_m estimator: tick_fit (the project's: the kinks at the command switches, "
                        "joints coupled) or paper (eq. 4 and T_m from kappa1 per period, as the paper derives it)",
                        _one_of(ESTIMATORS)),
@@ -120,8 +130,9 @@ PARAMS = {
                           non_negative),
     "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
                          positive),
-    "command_timeout_s": Param(0.05, "sim time a joint state waits for its command before the last one is held "
-                               "(period flagged stale) [s]", positive),
+    "command_timeout_s": Param(0.05, "time a joint state waits for its command before the last one is held "
+                               "(period flagged stale) [s]: sim time by newer stamps (lockstep), ROS time (realtime)",
+                               positive),
     "max_buffer": Param(200, "joint states buffered while waiting for commands", _int_gt0),
     "clock_reset_s": Param(1.0, "a stamp this far behind the last one is a clock reset (restart) [s]", positive),
     "diagnostics_period_s": Param(1.0, "sim time between /diagnostics messages [s]", positive),
@@ -150,6 +161,7 @@ def _make_class():
                 from gen3_sim.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': {e}") from None
             self.tc_ns = int(round(c["t_c"] * 1e9))
+            self.lockstep = c["mode"] == "lockstep"
             self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
             self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
             self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
@@ -166,6 +178,8 @@ def _make_class():
             self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
             self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
             self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
+            if not self.lockstep:
+                self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
 
         # -- state -------------------------------------------------------------------------------
         def _reset_state(self):
@@ -177,6 +191,7 @@ def _make_class():
             self.stale_now = False
             self.stale_k_ns = None
             self.last_diag_ns = None
+            self.next_tick_ns = None  # lockstep: the next tick whose estimate is published
 
         def _warn(self, key, text):
             if key not in self._warned:  # one line per kind; the counters carry the rest
@@ -254,7 +269,7 @@ def _make_class():
                             f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
                             "observer restarts from nominal T_m")
                         self.obs.reset_estimate()
-                        self._reset_state()
+                        self._reset_state()  # also the next tick to publish
                     else:
                         self.count["time_backwards"] += 1
                         self._warn("back", "joint_states stamp went backwards; sample dropped")
@@ -269,18 +284,59 @@ def _make_class():
                 self._warn("js_exc", f"joint_states callback failed: {e}")
 
         # -- processing --------------------------------------------------------------------------
-        def _drain(self):
+        def _drain(self, now_ns=None):
             while self.buffer:
                 ns, (v, q) = self.buffer[0]
                 if self.obs.last_time is not None:
-                    k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
-                    if self.fed_cmd_ns is None or self.fed_cmd_ns < k_ns:
-                        if not self._feed_commands(k_ns, ns):
-                            return  # wait for the command
+                    if not self.lockstep:
+                        if not self._feed_realtime(ns, now_ns):
+                            return  # wait for the commands before it
+                    else:
+                        k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
+                        if self.fed_cmd_ns is None or self.fed_cmd_ns < k_ns:
+                            if not self._feed_commands(k_ns, ns):
+                                return  # wait for the command
                 self.buffer.popleft()
+                if self.lockstep:
+                    if self.next_tick_ns is None:
+                        self.next_tick_ns = -(-ns // self.tc_ns) * self.tc_ns
+                    while self.next_tick_ns < ns:  # ticks without a sample on them: every sample up to them is in
+                        self._publish(self.next_tick_ns)
+                        self.next_tick_ns += self.tc_ns
                 self.obs.update(ns * 1e-9, v, q)
-                if ns % self.tc_ns == 0:
+                if self.lockstep and ns == self.next_tick_ns:
                     self._publish(ns)
+                    self.next_tick_ns += self.tc_ns
+
+        def _feed_realtime(self, ns, now_ns) -> bool:
+            """Real time: hand the estimator every command stamped before ns once they are all in (a command at
+            or after ns has come) or the wait timed out on ROS time (the last one is held: stale)."""
+            complete = self.newest_cmd_ns is not None and self.newest_cmd_ns >= ns
+            now = now_ns if now_ns is not None else self.last_js_ns
+            if not complete and now - ns < self.timeout_ns and len(self.buffer) <= self.cfg["max_buffer"]:
+                return False
+            for c_ns in sorted(c for c in self.commands if c < ns and (self.fed_cmd_ns is None
+                                                                       or c > self.fed_cmd_ns)):
+                self.obs.command(c_ns * 1e-9, self.commands[c_ns])
+                self.fed_cmd_ns = c_ns
+            self.stale_now = not complete
+            if not complete:
+                k_ns = (ns // self.tc_ns) * self.tc_ns
+                if k_ns != self.stale_k_ns:  # counted once per period
+                    self.stale_k_ns = k_ns
+                    self.count["stale_commands"] += 1
+                    self._warn("stale", f"no command after {ns / 1e9:.3f} s within command_timeout_s: the last "
+                               "one is held")
+            return True
+
+        def _on_timer(self):
+            """Real time: once per control period of ROS time, whatever the joint states' stamps."""
+            try:
+                now = self.get_clock().now().nanoseconds
+                self._drain(now)
+                self._publish(now)
+            except Exception as e:
+                self._warn("timer_exc", f"timer callback failed: {e}")
 
         def _feed_commands(self, k_ns, ns) -> bool:
             """Hand the estimator every command stamped up to t_k, in order; False: wait for the one of t_k."""
@@ -329,6 +385,11 @@ def _make_class():
             if unsure and not stale:  # not a fault: the MPC's gate keeps these joints near the nominal T_m
                 msg = (f"T_m uncertain (std > 50 %) on {', '.join(unsure)}: too little excitation for the noise"
                        if self.obs.counters.periods_updated else "T_m not yet estimated: nominal")
+            if oc.switches > 20 and oc.ticks_short > 0.5 * oc.switches:
+                level = WARN  # the joint states are too sparse for the tick fit: it never gets a window
+                msg = (f"joint states too sparse for the tick fit: {oc.ticks_short} of {oc.switches} command "
+                       "switches had fewer than 7 samples (3 on each side) within window_s; T_m held nominal "
+                       "(publish joint states at >= 500 Hz)")
             vals = dict(self.count)
             vals.update({"observer_" + k: v for k, v in oc.as_dict().items()})
             vals.update(commands_stale=stale, buffered=len(self.buffer),
