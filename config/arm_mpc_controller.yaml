@@ -55,6 +55,12 @@ mpc_node:
     joint_limit_margin: 0.05
     # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
     joint_limit_time_s: 0.25
+    # Singularity deceleration (MoveIt Servo's; 0 = off): above this condition number of J a command that moves
+    # towards the singularity is scaled down, linearly (MoveIt Servo: 17; the Gen3 is at 8.7 in its home posture, and
+    # passes 26 at p90 on the open sea, where 17 stalled it)
+    singularity_lower_threshold: 0.0
+    # Singularity deceleration: the command reaches zero at this condition number (MoveIt Servo: 30)
+    singularity_hard_stop_threshold: 0.0
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -120,8 +126,23 @@ mpc_node:
     reference_pose_topic: "/arm/reference_pose"
     # Diagnostics out
     diagnostics_topic: "/diagnostics"
-    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    # What the arm is commanded through (the stamped JointState on command_topic goes out in every case: the observer
+    # and the recording read it): joint_velocity (only that), forward_velocity (Float64MultiArray on
+    # /<forward_controller_name>/commands, URDF joint order), twist (TwistStamped in tool_frame on
+    # twist_command_topic, ros2_kortex's twist controller), joint_trajectory (JointTrajectory of the plan on
+    # trajectory_command_topic, ros2_kortex's joint_trajectory_controller)
+    command_interface: "joint_velocity"
+    # ros2_control forward velocity controller: Float64MultiArray on /<name>/commands (forward_velocity: empty =
+    # forward_velocity_controller; joint_velocity: also published there if set)
     forward_controller_name: ""
+    # TwistStamped out (command_interface twist)
+    twist_command_topic: "/twist_controller/commands"
+    # The tool frame the twist is expressed in (its frame_id)
+    tool_frame: "end_effector_link"
+    # JointTrajectory out (command_interface joint_trajectory)
+    trajectory_command_topic: "/joint_trajectory_controller/joint_trajectory"
+    # Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)
+    status_topic: "~/status"
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
     # The same wait before the first tick is answered (the other nodes may still be starting) [s]
@@ -190,6 +211,12 @@ ik_node:
     joint_limit_margin: 0.05
     # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
     joint_limit_time_s: 0.25
+    # Singularity deceleration (MoveIt Servo's; 0 = off): above this condition number of J a command that moves
+    # towards the singularity is scaled down, linearly (MoveIt Servo: 17; the Gen3 is at 8.7 in its home posture, and
+    # passes 26 at p90 on the open sea, where 17 stalled it)
+    singularity_lower_threshold: 0.0
+    # Singularity deceleration: the command reaches zero at this condition number (MoveIt Servo: 30)
+    singularity_hard_stop_threshold: 0.0
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -255,8 +282,23 @@ ik_node:
     reference_pose_topic: "/arm/reference_pose"
     # Diagnostics out
     diagnostics_topic: "/diagnostics"
-    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    # What the arm is commanded through (the stamped JointState on command_topic goes out in every case: the observer
+    # and the recording read it): joint_velocity (only that), forward_velocity (Float64MultiArray on
+    # /<forward_controller_name>/commands, URDF joint order), twist (TwistStamped in tool_frame on
+    # twist_command_topic, ros2_kortex's twist controller), joint_trajectory (JointTrajectory of the plan on
+    # trajectory_command_topic, ros2_kortex's joint_trajectory_controller)
+    command_interface: "joint_velocity"
+    # ros2_control forward velocity controller: Float64MultiArray on /<name>/commands (forward_velocity: empty =
+    # forward_velocity_controller; joint_velocity: also published there if set)
     forward_controller_name: ""
+    # TwistStamped out (command_interface twist)
+    twist_command_topic: "/twist_controller/commands"
+    # The tool frame the twist is expressed in (its frame_id)
+    tool_frame: "end_effector_link"
+    # JointTrajectory out (command_interface joint_trajectory)
+    trajectory_command_topic: "/joint_trajectory_controller/joint_trajectory"
+    # Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)
+    status_topic: "~/status"
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
     # The same wait before the first tick is answered (the other nodes may still be starting) [s]
@@ -325,6 +367,12 @@ dls_node:
     joint_limit_margin: 0.05
     # Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) / this, for every law [s]; 0 = off
     joint_limit_time_s: 0.25
+    # Singularity deceleration (MoveIt Servo's; 0 = off): above this condition number of J a command that moves
+    # towards the singularity is scaled down, linearly (MoveIt Servo: 17; the Gen3 is at 8.7 in its home posture, and
+    # passes 26 at p90 on the open sea, where 17 stalled it)
+    singularity_lower_threshold: 0.0
+    # Singularity deceleration: the command reaches zero at this condition number (MoveIt Servo: 30)
+    singularity_hard_stop_threshold: 0.0
     # Base-motion predictor of mpc / mpc_fixed_tm: ar, hold, cv (constant velocity), ca (constant acceleration, from...)
     predictor: "ar"
     # AR model order (lags per DoF)
@@ -390,8 +438,23 @@ dls_node:
     reference_pose_topic: "/arm/reference_pose"
     # Diagnostics out
     diagnostics_topic: "/diagnostics"
-    # If set, also publish Float64MultiArray on /<name>/commands (ros2_control forward velocity control...
+    # What the arm is commanded through (the stamped JointState on command_topic goes out in every case: the observer
+    # and the recording read it): joint_velocity (only that), forward_velocity (Float64MultiArray on
+    # /<forward_controller_name>/commands, URDF joint order), twist (TwistStamped in tool_frame on
+    # twist_command_topic, ros2_kortex's twist controller), joint_trajectory (JointTrajectory of the plan on
+    # trajectory_command_topic, ros2_kortex's joint_trajectory_controller)
+    command_interface: "joint_velocity"
+    # ros2_control forward velocity controller: Float64MultiArray on /<name>/commands (forward_velocity: empty =
+    # forward_velocity_controller; joint_velocity: also published there if set)
     forward_controller_name: ""
+    # TwistStamped out (command_interface twist)
+    twist_command_topic: "/twist_controller/commands"
+    # The tool frame the twist is expressed in (its frame_id)
+    tool_frame: "end_effector_link"
+    # JointTrajectory out (command_interface joint_trajectory)
+    trajectory_command_topic: "/joint_trajectory_controller/joint_trajectory"
+    # Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)
+    status_topic: "~/status"
     # Wall time a tick waits for T_m / base before going on without it [s]
     lockstep_input_timeout_s: 2.0
     # The same wait before the first tick is answered (the other nodes may still be starting) [s]

@@ -25,18 +25,42 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from gen3_sim.model import ACCELERATION_LIMITS, Q_HOME
-from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, declare, diagnostic_array, each, non_negative,
-                                 ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
+from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, check_update, declare, diagnostic_array, each,
+                                 non_negative, ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
 
+from .command_interfaces import INTERFACES
 from .controllers import KINDS, Controller, ControllerConfig
 from .mpc import _GEN3_U_MAX, MPCParams
 from .predictor import PredictorParams
 from .reference import BaseOffset, ReferenceParams, matrix_to_quat
 
-# Halt reasons: the status code in /diagnostics ('halt_code') for each reason the node commands zero velocity.
+# Halt reasons ('halt_code' in /diagnostics): why the node brings the arm to rest (decelerating within the
+# acceleration limits, then zero velocity).
 HALT_NONE, HALT_NO_BASE, HALT_BASE_STALE, HALT_JOINT_STATE_STALE, HALT_BAD_JOINT_STATE = 0, 1, 2, 3, 4
 HALT_NAMES = {HALT_NONE: "none", HALT_NO_BASE: "no_base_motion", HALT_BASE_STALE: "base_motion_stale",
               HALT_JOINT_STATE_STALE: "joint_states_stale", HALT_BAD_JOINT_STATE: "bad_joint_state"}
+
+# The status on ~/status (std_msgs/Int8), as MoveIt Servo's StatusCode: what the command is doing this tick.
+# Its text goes to /diagnostics ('status_code', 'status_text'). Table: docs/interfaces.md §Status.
+STATUS_WAITING = -1                 # no joint state yet: nothing commanded
+STATUS_OK = 0
+STATUS_DECELERATE_FOR_SINGULARITY = 1   # J's condition number above singularity_lower_threshold, moving towards it
+STATUS_DECELERATE_FOR_JOINT_LIMIT = 2   # the joint-limit damper bounds a joint
+STATUS_SATURATED = 3                    # a joint commanded at its velocity limit
+STATUS_HALT_NO_BASE = 10                # no base-motion estimate yet
+STATUS_HALT_BASE_STALE = 11             # the base-motion estimate older than base_timeout_s
+STATUS_HALT_JOINT_STATES_STALE = 12     # the joint states older than joint_state_timeout_s
+STATUS_HALT_BAD_INPUT = 13              # a joint state with missing joints or non-finite values, or a failed law
+STATUS_TEXT = {
+    STATUS_WAITING: "waiting for joint states", STATUS_OK: "ok",
+    STATUS_DECELERATE_FOR_SINGULARITY: "decelerating near a singularity",
+    STATUS_DECELERATE_FOR_JOINT_LIMIT: "decelerating near a joint limit",
+    STATUS_SATURATED: "saturated: a joint at its velocity limit",
+    STATUS_HALT_NO_BASE: "halted: no base motion yet", STATUS_HALT_BASE_STALE: "halted: base motion stale",
+    STATUS_HALT_JOINT_STATES_STALE: "halted: joint states stale", STATUS_HALT_BAD_INPUT: "halted: bad input",
+}
+HALT_STATUS = {HALT_NO_BASE: STATUS_HALT_NO_BASE, HALT_BASE_STALE: STATUS_HALT_BASE_STALE,
+               HALT_JOINT_STATE_STALE: STATUS_HALT_JOINT_STATES_STALE, HALT_BAD_JOINT_STATE: STATUS_HALT_BAD_INPUT}
 
 
 def _int_at_least(lo):
@@ -55,6 +79,16 @@ def _list_finite(n):
     return lambda v: None if len(v) == n and all(math.isfinite(x) for x in v) else f"a list of {n} numbers"
 
 
+def _within(limits):
+    lim = [float(x) for x in limits]
+
+    def check(v):
+        if len(v) != len(lim) or not all(math.isfinite(x) and 0 < x <= m + 1e-12 for x, m in zip(v, lim)):
+            return f"a list of {len(lim)} numbers > 0, each at most the Gen3's {lim}"
+        return None
+    return check
+
+
 def _vec3(v):
     return None if len(v) == 3 and all(math.isfinite(x) for x in v) else "a list of 3 numbers"
 
@@ -65,45 +99,57 @@ PARAMS: dict[str, Param] = {
                         "mpc_true_tm (T_m from time_constants_topic taken as exact: with the simulator's true T_m "
                         "not realisable), oracle (MPC with the TRUE future base motion from oracle_bag_path: not realisable)",
                         one_of(*KINDS)),
-    "mode": Param("lockstep", "lockstep: wait for each tick's inputs (deterministic); realtime: answer each "
-                  "control-tick joint state at once with the latest inputs", one_of("lockstep", "realtime")),
+    "mode": Param("lockstep", "lockstep: wait for each tick's inputs (deterministic); realtime: a timer at t_c on "
+                  "ROS time (wall, or /clock with use_sim_time) computes from the newest inputs and stamps the "
+                  "command with the time it was computed", one_of("lockstep", "realtime")),
     # -- MPC (paper eqs. 5-8) ---------------------------------------------------------------------
-    "t_c": Param(0.01, "Control period t_c [s]; ticks are joint states stamped on multiples of it", positive),
-    "N_p": Param(20, "Prediction horizon N_p [periods]", _int_at_least(1)),
+    "t_c": Param(0.01, "Control period t_c [s]: lockstep, the joint states stamped on its multiples are the ticks; "
+                 "realtime, the node's timer period (ROS time)", positive, range=(0.001, 0.1)),
+    "N_p": Param(20, "Prediction horizon N_p [periods]", _int_at_least(1), range=(1, 200)),
     "N_c": Param(5, "Control horizon N_c [periods] (1 <= N_c <= N_p); u held after it (5: bench/sweep.py)",
-                 _int_at_least(1)),
+                 _int_at_least(1), range=(1, 200)),
     "Q_pos": Param([8000.0, 8000.0, 8000.0], "MPC weight Q on the position error [1/m^2] (bench/sweep.py)",
-                   _list_nonneg(3)),
+                   _list_nonneg(3), dynamic=True),
     "Q_rot": Param([4000.0, 4000.0, 4000.0], "MPC weight Q on the rotation-vector error [1/rad^2] "
-                   "(bench/sweep.py)", _list_nonneg(3)),
+                   "(bench/sweep.py)", _list_nonneg(3), dynamic=True),
     "Q_vel": Param([20.0, 20.0, 20.0, 5.0, 5.0, 5.0], "MPC weight Q on the end-effector velocity error [v; w]",
-                   _list_nonneg(6)),
-    "R": Param([0.05] * 7, "MPC weight R on the command increments Δu [(s/rad)^2]", _list_pos(7)),
+                   _list_nonneg(6), dynamic=True),
+    "R": Param([0.05] * 7, "MPC weight R on the command increments Δu [(s/rad)^2]", _list_pos(7), dynamic=True),
     "R_u": Param([1e-3] * 7, "Small MPC weight on u itself: damps null-space self-motion of the redundant arm",
-                 _list_nonneg(7)),
-    "u_max": Param(list(_GEN3_U_MAX), "Joint velocity limits u_max [rad/s] (Gen3 URDF)", _list_pos(7)),
+                 _list_nonneg(7), dynamic=True),
+    "u_max": Param(list(_GEN3_U_MAX), "Joint velocity limits u_max [rad/s], at most the Gen3 URDF's", _within(_GEN3_U_MAX), dynamic=True),
     "a_max": Param([float(x) for x in ACCELERATION_LIMITS], "Joint acceleration limits [rad/s^2]; the command "
-                   "changes by at most a_max·t_c per period (Δu bound), for every law", _list_pos(7)),
+                   "changes by at most a_max·t_c per period (Δu bound), for every law; at most the Gen3's figures",
+                   _within(ACCELERATION_LIMITS), dynamic=True),
     "max_solve_time_s": Param(0.0, "OSQP time limit per solve [s]; 0 = none (deterministic lockstep); set e.g. "
-                              "0.005 in real time", non_negative),
-    "max_iter": Param(200, "OSQP iteration limit per solve", _int_at_least(1)),
-    "eps_abs": Param(1e-3, "OSQP absolute tolerance", positive),
-    "eps_rel": Param(1e-3, "OSQP relative tolerance", positive),
+                              "0.005 in real time", non_negative, range=(0.0, 1.0), dynamic=True),
+    "max_iter": Param(200, "OSQP iteration limit per solve", _int_at_least(1), range=(1, 100000), dynamic=True),
+    "eps_abs": Param(1e-3, "OSQP absolute tolerance", positive, range=(1e-9, 1.0), dynamic=True),
+    "eps_rel": Param(1e-3, "OSQP relative tolerance", positive, range=(1e-9, 1.0), dynamic=True),
     "T_m_nominal": Param([0.05] * 7, "Nominal joint time constants T_m [s] (mpc_fixed_tm, and when the "
                          "observer is absent)", _list_pos(7)),
-    "T_m_min": Param(0.005, "Observer T_m below this is clipped [s]", positive),
-    "T_m_max": Param(1.0, "Observer T_m above this is clipped [s]", positive),
+    "T_m_min": Param(0.005, "Observer T_m below this is clipped [s]", positive, range=(1e-4, 1.0), dynamic=True),
+    "T_m_max": Param(1.0, "Observer T_m above this is clipped [s]", positive, range=(1e-3, 10.0), dynamic=True),
     "T_m_prior_std": Param(0.025, "Confidence gate: how far a joint's T_m may be from the nominal [s]; the "
                            "observer's T_m (std sigma) gets the weight p^2/(p^2 + sigma^2), the nominal the rest",
-                           positive),
+                           positive, range=(1e-4, 1.0), dynamic=True),
     "command_delay_s": Param(0.0, "Delay compensation: latency from a command's stamp to the drive acting on it "
                              "[s]; the law plans for that instant (arm carried over it with the lag model, base "
                              "and reference predicted to it); 0 = none. The observer's diagnostics estimate it",
-                             non_negative),
+                             non_negative, range=(0.0, 0.1)),
     "joint_limit_margin": Param(0.05, "Joint-limit damper: distance kept from each position limit [rad]",
-                                non_negative),
+                                non_negative, range=(0.0, 0.5), dynamic=True),
     "joint_limit_time_s": Param(0.25, "Joint-limit damper: a joint's command is bounded by (limit -+ margin - q) "
-                                "/ this, for every law [s]; 0 = off (only the drive's own limit)", non_negative),
+                                "/ this, for every law [s]; 0 = off (only the drive's own limit)", non_negative,
+                                range=(0.0, 10.0), dynamic=True),
+    "singularity_lower_threshold": Param(0.0, "Singularity deceleration (MoveIt Servo's; 0 = off): above this "
+                                         "condition number of J a command that moves towards the singularity is "
+                                         "scaled down, linearly (MoveIt Servo: 17; the Gen3 is at 8.7 in its home "
+                                         "posture, and passes 26 at p90 on the open sea, where 17 stalled it)",
+                                         non_negative, range=(0.0, 1e6), dynamic=True),
+    "singularity_hard_stop_threshold": Param(0.0, "Singularity deceleration: the command reaches zero at this "
+                                             "condition number (MoveIt Servo: 30)",
+                                             non_negative, range=(0.0, 1e6), dynamic=True),
     "T_m_previous_tick": Param(True, "Lockstep: the command of tick k uses the observer's T_m of tick k-1, so the "
                                "controller never waits for the observer (T_m drifts over seconds); false: waits "
                                "for tick k's own T_m"),
@@ -138,13 +184,16 @@ PARAMS: dict[str, Param] = {
                        "Secondary task of every law: joint posture at t = 0 the arm's self-motion is steered to "
                        "(joint_1 turns with the circle when the yaw follows it) [rad]", _list_finite(7)),
     "posture_gain": Param(1.0, "Gain of that null-space posture task [1/s]; 0 = none (the redundancy then "
-                          "drifts over the cyclic path)", non_negative),
-    "ik_gain_pos": Param(50.0, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative),
-    "ik_gain_rot": Param(7.5, "Jacobian-transpose IK gain on the rotation error", non_negative),
-    "dls_gain": Param(5.0, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative),
-    "dls_damping": Param(0.02, "DLS damping λ [m]", non_negative),
+                          "drifts over the cyclic path)", non_negative, range=(0.0, 100.0), dynamic=True),
+    "ik_gain_pos": Param(50.0, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative,
+                         range=(0.0, 10000.0), dynamic=True),
+    "ik_gain_rot": Param(7.5, "Jacobian-transpose IK gain on the rotation error", non_negative,
+                         range=(0.0, 10000.0), dynamic=True),
+    "dls_gain": Param(5.0, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative,
+                      range=(0.0, 1000.0), dynamic=True),
+    "dls_damping": Param(0.02, "DLS damping λ [m]", non_negative, range=(0.0, 1.0), dynamic=True),
     "dls_manipulability_threshold": Param(0.0, "DLS: λ grows as the manipulability falls below this (0 = fixed λ)",
-                                          non_negative),
+                                          non_negative, range=(0.0, 1.0), dynamic=True),
     # -- topics ---------------------------------------------------------------------------------
     "joint_states_topic": Param("/joint_states", "Joint states in"),
     "usv_pose_topic": Param("/usv/pose", "Base pose in (PoseStamped, world)"),
@@ -159,18 +208,34 @@ PARAMS: dict[str, Param] = {
     "command_topic": Param("/arm/joint_velocity_command", "Joint velocity command out (JointState)"),
     "reference_pose_topic": Param("/arm/reference_pose", "Reference pose out (PoseStamped, world)"),
     "diagnostics_topic": Param("/diagnostics", "Diagnostics out"),
-    "forward_controller_name": Param("", "If set, also publish Float64MultiArray on /<name>/commands "
-                                     "(ros2_control forward velocity controller); empty = off"),
+    "command_interface": Param("joint_velocity", "What the arm is commanded through (the stamped JointState on "
+                               "command_topic goes out in every case: the observer and the recording read it): "
+                               "joint_velocity (only that), forward_velocity (Float64MultiArray on "
+                               "/<forward_controller_name>/commands, URDF joint order), twist (TwistStamped in "
+                               "tool_frame on twist_command_topic, ros2_kortex's twist controller), "
+                               "joint_trajectory (JointTrajectory of the plan on trajectory_command_topic, "
+                               "ros2_kortex's joint_trajectory_controller)", one_of(*INTERFACES)),
+    "forward_controller_name": Param("", "ros2_control forward velocity controller: Float64MultiArray on "
+                                     "/<name>/commands (forward_velocity: empty = forward_velocity_controller; "
+                                     "joint_velocity: also published there if set)"),
+    "twist_command_topic": Param("/twist_controller/commands", "TwistStamped out (command_interface twist)"),
+    "tool_frame": Param("end_effector_link", "The tool frame the twist is expressed in (its frame_id)"),
+    "trajectory_command_topic": Param("/joint_trajectory_controller/joint_trajectory",
+                                      "JointTrajectory out (command_interface joint_trajectory)"),
+    "status_topic": Param("~/status", "Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)"),
     # -- timing ---------------------------------------------------------------------------------
     "lockstep_input_timeout_s": Param(2.0, "Wall time a tick waits for T_m / base before going on without it [s]",
-                                      positive),
+                                      positive, range=(0.001, 600.0)),
     "lockstep_startup_timeout_s": Param(60.0, "The same wait before the first tick is answered (the other nodes "
-                                        "may still be starting) [s]", positive),
-    "joint_state_timeout_s": Param(0.1, "Joint states older than this (sim time behind the newest; wall time in "
-                                   "realtime) → zero command [s]", positive),
-    "base_timeout_s": Param(0.2, "Base motion older than this (sim time of the tick; wall time in realtime) → "
-                            "zero command [s]", positive),
-    "watchdog_period_s": Param(0.05, "Wall period of the watchdog / timeout re-check [s]", positive),
+                                        "may still be starting) [s]", positive,
+                                        range=(0.001, 3600.0)),
+    "joint_state_timeout_s": Param(0.1, "Joint states older than this (lockstep: sim time behind the newest; "
+                                   "realtime: ROS time, or wall time while the clock stands) → the arm is "
+                                   "decelerated to rest [s]", positive, range=(0.001, 10.0), dynamic=True),
+    "base_timeout_s": Param(0.2, "Base motion older than this at the tick (ROS time) → the arm is decelerated to "
+                            "rest [s]", positive, range=(0.001, 10.0), dynamic=True),
+    "watchdog_period_s": Param(0.05, "Wall period of the watchdog / timeout re-check [s]", positive,
+                               range=(0.001, 10.0)),
     "diagnostics_period_s": Param(1.0, "Period of /diagnostics [s]: in sim time while ticks are answered (so a "
                                   "lockstep run's diagnostics are the same every run), in wall time while none is",
                                   positive),
@@ -185,9 +250,10 @@ DEFAULT_CONTROLLER = {"mpc_node": "mpc", "ik_node": "ik", "dls_node": "dls"}
 
 
 def spec_for(node_name: str) -> dict[str, Param]:
+    import dataclasses
+
     spec = dict(PARAMS)
-    p = spec["controller"]
-    spec["controller"] = Param(DEFAULT_CONTROLLER.get(node_name, "mpc"), p.description, p.check)
+    spec["controller"] = dataclasses.replace(spec["controller"], default=DEFAULT_CONTROLLER.get(node_name, "mpc"))
     return spec
 
 
@@ -221,6 +287,8 @@ def config_from_params(v: dict) -> ControllerConfig:
         T_m_previous_tick=bool(v["T_m_previous_tick"]), T_m_prior_std=v["T_m_prior_std"],
         command_delay_s=v["command_delay_s"], joint_limit_margin=v["joint_limit_margin"],
         joint_limit_time_s=v["joint_limit_time_s"],
+        singularity_lower_threshold=v["singularity_lower_threshold"],
+        singularity_hard_stop_threshold=v["singularity_hard_stop_threshold"],
         posture_q=tuple(v["posture_q"]), posture_gain=v["posture_gain"],
         ik=baseline_kwargs("ik", v), dls=baseline_kwargs("dls", v))
 
@@ -276,7 +344,7 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str = "mpc_node", **kwargs):
         super().__init__(node_name, **kwargs)
-        spec = spec_for(node_name)
+        self._spec = spec = spec_for(node_name)
         self.p = v = declare(self, spec)
         try:
             cfg = config_from_params(v)
@@ -325,30 +393,50 @@ class ControllerNode(Node):
         self._wait_k = None
         self._wait_since = 0.0
         self._last_msgs = None                      # the messages answering the newest tick (for resends)
+        self._js_latest = None                      # realtime: (stamp, q, qd) of the newest joint state (None q: bad)
+        self._js_good = None                        # the newest good (stamp, q, qd): a halt's trajectory starts there
+        self.status = STATUS_WAITING
+        self._status_counts: dict[int, int] = {}
+        self._tick_wall = 0.0                       # realtime: wall time of the newest timer tick
+        self._next_diag_ns = 0                      # realtime: ROS time of the next /diagnostics
         self.halt = HALT_NONE
         self._last_status = "none"
         self._last_info: dict = {}
         self.counts = {k: 0 for k in (
             "ticks", "halted_ticks", "rejected_joint_states", "rejected_base", "rejected_accel", "rejected_T_m",
             "future_base_held", "base_wait_timeouts", "T_m_wait_timeouts", "T_m_stale_ticks", "resent_commands",
-            "late_joint_states", "skipped_ticks", "fallbacks", "saturated_ticks")}
+            "late_joint_states", "skipped_ticks", "fallbacks", "saturated_ticks", "overruns",
+            "parameter_updates", "parameter_rejections")}
         self._solve_ms = []
         self._solve_hist = DurationHistogram()
 
         # --- ROS I/O ---------------------------------------------------------------------------
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import Float64MultiArray, Int8
         from diagnostic_msgs.msg import DiagnosticArray
 
         qos = reliable_qos()
+        self.interface = v["command_interface"]
+        # The interface's message first, then the JointState: in lockstep the sim takes the JointState as the
+        # tick's token and then looks for the interface's message of the same tick.
+        self.pub_fwd = self.pub_twist = self.pub_traj = None
+        fwd_name = v["forward_controller_name"].strip("/") or (
+            "forward_velocity_controller" if self.interface == "forward_velocity" else "")
+        if fwd_name:
+            self.pub_fwd = self.create_publisher(Float64MultiArray, f"/{fwd_name}/commands", qos)
+        if self.interface == "twist":
+            self.pub_twist = self.create_publisher(TwistStamped, v["twist_command_topic"], qos)
+        if self.interface == "joint_trajectory":
+            from trajectory_msgs.msg import JointTrajectory
+
+            self.pub_traj = self.create_publisher(JointTrajectory, v["trajectory_command_topic"], qos)
+            self._JointTrajectory = JointTrajectory
         self.pub_cmd = self.create_publisher(JointState, v["command_topic"], qos)
         self.pub_ref = self.create_publisher(PoseStamped, v["reference_pose_topic"], qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, v["diagnostics_topic"], qos)
-        self.pub_fwd = None
-        if v["forward_controller_name"]:
-            name = v["forward_controller_name"].strip("/")
-            self.pub_fwd = self.create_publisher(Float64MultiArray, f"/{name}/commands", qos)
+        self.pub_status = self.create_publisher(Int8, v["status_topic"], qos)
+        self._Int8, self._TwistStamped = Int8, TwistStamped
         self._JointState, self._PoseStamped, self._F64 = JointState, PoseStamped, Float64MultiArray
         self._cmd_msg = JointState()
         self._cmd_msg.name = list(self.joint_names)
@@ -363,6 +451,11 @@ class ControllerNode(Node):
         # Wall-clock timers: in lockstep sim time stands still while the node waits.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v["watchdog_period_s"], self._on_watchdog, clock=steady)
+        if not self.lockstep:
+            # Real time: the control period on ROS time (the system clock, or /clock with use_sim_time), whatever
+            # the joint states' rate and phase.
+            self.create_timer(v["t_c"], self._on_control_timer)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(v["diagnostics_period_s"], self._on_diagnostics_timer, clock=steady)
         self._diag_period_ns = int(round(v["diagnostics_period_s"] * 1e9))
         self._ticks_since_diag = 0
@@ -377,6 +470,20 @@ class ControllerNode(Node):
     def _on_joint_state(self, msg):
         ns = stamp_to_ns(msg.header.stamp)
         self._js_wall = self._wall()
+        if not self.lockstep:
+            # Real time: any rate, any phase; the timer takes the newest (an older one arriving late is dropped).
+            if ns <= self._newest_js_ns:
+                self.counts["late_joint_states"] += 1
+                return
+            self._newest_js_ns = ns
+            q, qd = self._parse_joint_state(msg)
+            if q is None:
+                self.counts["rejected_joint_states"] += 1
+                self._warn_throttled("rejected a joint state (missing joints or non-finite values)")
+            else:
+                self._js_good = (ns, q, qd)
+            self._js_latest = (ns, q, qd)
+            return
         if ns > self._newest_js_ns:
             self._newest_js_ns = ns
         on_tick = ns % self.t_c_ns == 0
@@ -397,13 +504,9 @@ class ControllerNode(Node):
                     self._publish(*self._last_msgs)  # the sim re-sent the tick: it may have missed our answer
                     self.counts["resent_commands"] += 1
                 return
-            self._ticks[ns] = (q, qd) if good else None
-        else:
-            index = ns // self.t_c_ns
-            if index <= self._last_tick_index:
-                return
-            self.counts["skipped_ticks"] += len(self._ticks)
-            self._ticks = {ns: (q, qd) if good else None}  # real time: only the newest tick matters
+        if good:
+            self._js_good = (ns, q, qd)
+        self._ticks[ns] = (q, qd) if good else None
         self._try_compute()
 
     def _joint_state_good(self, msg) -> bool:
@@ -493,18 +596,97 @@ class ControllerNode(Node):
             self.counts["rejected_T_m"] += 1
             self._warn_throttled("rejected a T_m message (missing joints, non-finite or non-positive values)")
             tm = None
-        if ns > self._last_tick_ns - self._tm_lag_ns:  # still wanted by a tick to come
+        if self.lockstep and ns > self._last_tick_ns - self._tm_lag_ns:  # still wanted by a tick to come
             self._tm[ns] = tm
         if tm is not None:
             self._tm_last = (ns, tm)
         self._try_compute()
 
+    def _on_set_parameters(self, params):
+        """`ros2 param set` on a dynamic parameter (gains, weights, limits within the URDF's, timeouts): checked
+        as at start-up, then applied to the running law; anything else is declared read-only (rclpy refuses it
+        before this is called). The reason of a refusal is the result's text."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        new = dict(self.p)
+        for prm in params:
+            if prm.name == "use_sim_time":
+                continue
+            v, why = check_update(self._spec, prm.name, prm.value, f"node '{self.get_name()}'")
+            if why is None and not self._spec[prm.name].dynamic:
+                why = f"parameter '{prm.name}' cannot change while the node runs (restart with the new value)"
+            if why is not None:
+                self.counts["parameter_rejections"] += 1
+                return SetParametersResult(successful=False, reason=why)
+            new[prm.name] = v
+        try:
+            self.controller.reconfigure(config_from_params(new))
+        except ValueError as e:
+            self.counts["parameter_rejections"] += 1
+            return SetParametersResult(successful=False, reason=f"node '{self.get_name()}': {e}")
+        changed = sorted(k for k in new if new[k] != self.p[k])
+        self.p = new
+        self._js_timeout_ns = int(new["joint_state_timeout_s"] * 1e9)
+        self._base_timeout_ns = int(new["base_timeout_s"] * 1e9)
+        self.counts["parameter_updates"] += 1
+        if changed:
+            self.get_logger().info(f"parameters applied: {', '.join(changed)}")
+        return SetParametersResult(successful=True)
+
     def _on_watchdog(self):
         self._try_compute()
-        if not self.lockstep and self._js_wall is not None and self.halt != HALT_JOINT_STATE_STALE:
-            if self._wall() - self._js_wall > self.p["joint_state_timeout_s"]:
-                # real time: the sim went silent; stop the arm (stamped with the newest joint state we had)
-                self._halt_publish(max(self._newest_js_ns, 0), HALT_JOINT_STATE_STALE)
+        if self.lockstep or self._js_wall is None:
+            if self._last_tick_ns < 0:
+                self._set_status(STATUS_WAITING)
+            return
+        # Real time with a clock that stands still (the /clock source gone with the joint states): the timer no
+        # longer fires, so the wall clock decides; the arm is decelerated at the control period's steps.
+        wall = self._wall()
+        if wall - self._js_wall > self.p["joint_state_timeout_s"] and wall - self._tick_wall >= self.p["t_c"]:
+            self._tick_wall = wall
+            self._halt_publish(self._last_tick_ns + self.t_c_ns, HALT_JOINT_STATE_STALE)
+            self._last_tick_ns += self.t_c_ns
+
+    def _on_control_timer(self):
+        """Real time: one control period at ROS time now, from the newest joint state, base and T_m."""
+        now = self.get_clock().now().nanoseconds
+        if now <= self._last_tick_ns:
+            return  # the clock went back or stands (sim time): no new period
+        if self._js_latest is None:
+            self._set_status(STATUS_WAITING)
+            return  # nothing to command yet
+        t0 = self._wall()
+        self._tick_wall = t0
+        js_ns, q, qd = self._js_latest
+        self._feed_base(now)
+        halt = HALT_NONE
+        if q is None:
+            halt = HALT_BAD_JOINT_STATE
+        elif now - js_ns > self._js_timeout_ns:
+            halt = HALT_JOINT_STATE_STALE
+        elif self.controller.needs_base:
+            if self._base_fed_ns < 0:
+                halt = HALT_NO_BASE
+            elif now - self._base_fed_ns > self._base_timeout_ns:
+                halt = HALT_BASE_STALE
+        self.counts["ticks"] += 1
+        self._last_tick_ns = now
+        if halt != HALT_NONE:
+            self._halt_publish(now, halt)
+        else:
+            tm = self._tm_last[1] if self._tm_last is not None else None
+            if tm is None and self.controller.uses_T_m:
+                self.counts["T_m_stale_ticks"] += 1
+            try:
+                prepared = self.controller.prepare(now * 1e-9, q, qd, state_age=max(now - js_ns, 0) * 1e-9)
+                out = self.controller.finish(prepared, *(tm if tm is not None else (None, None)))
+            except Exception as e:  # a bug in a law must stop the arm, not the node
+                self.get_logger().error(f"control law failed at t={now * 1e-9:.3f} s: {e!r}; decelerating")
+                self._halt_publish(now, HALT_BAD_JOINT_STATE)
+            else:
+                self._finish_tick(now, out)
+        if self._wall() - t0 > self.p["t_c"]:
+            self.counts["overruns"] += 1  # the computation took longer than a control period
 
     # ------------------------------------------------------------------------------------------
     # Lockstep bookkeeping
@@ -662,6 +844,10 @@ class ControllerNode(Node):
             self.get_logger().error(f"control law failed at t={k * 1e-9:.3f} s: {e!r}; commanding zero")
             self._halt_publish(k, HALT_BAD_JOINT_STATE)
             return
+        self._finish_tick(k, out)
+
+    def _finish_tick(self, k: int, out):
+        """Book-keeping and publishing of a computed tick (both modes)."""
         if self.halt != HALT_NONE:
             self.get_logger().info(f"resuming control at t={k * 1e-9:.3f} s (was halted: {HALT_NAMES[self.halt]})")
             self.halt = HALT_NONE
@@ -674,26 +860,47 @@ class ControllerNode(Node):
         self._solve_ms.append(out.info.get("solve_time_ms", 0.0))
         self._solve_hist.add(out.info.get("solve_time_ms", 0.0))
         self._ticks_since_diag += 1
-        if k % self._diag_period_ns == 0:
+        status = (STATUS_DECELERATE_FOR_SINGULARITY if out.near_singularity else
+                  STATUS_DECELERATE_FOR_JOINT_LIMIT if out.near_joint_limit else
+                  STATUS_SATURATED if out.saturated else STATUS_OK)
+        self._publish_tick(k, out.u, out.p_ref_world, out.R_ref_world, out.plan)
+        self._set_status(status)
+        if (k % self._diag_period_ns == 0) if self.lockstep else (k >= self._next_diag_ns):
+            self._next_diag_ns = k + self._diag_period_ns
             self._publish_diagnostics()
-        self._publish_tick(k, out.u, out.p_ref_world, out.R_ref_world)
 
     def _halt_publish(self, k: int, reason: int):
-        self.controller.reset()
+        """A tick that brings the arm to rest: the command decelerates within the acceleration limits (a_max·t_c
+        per period) to zero, and stays there until the inputs are good again."""
+        u = self.controller.decelerate()
+        if not np.any(u):
+            self.controller.reset()  # at rest: the law starts afresh (warm start, predictor state kept)
         self.counts["halted_ticks"] += 1
         changed = reason != self.halt
         self.halt = reason
         self._last_status = "halted"
-        self._publish_tick(k, np.zeros(len(self.joint_names)), None, None)
+        plan = None
+        if self._js_good is not None and self.interface in ("twist", "joint_trajectory"):
+            plan = self.controller.halt_plan(self._js_good[1], self._js_good[2], k * 1e-9, u)
+        self._publish_tick(k, u, None, None, plan)
+        self._set_status(HALT_STATUS[reason])
         if changed:
-            self.get_logger().warning(f"halted at t={k * 1e-9:.3f} s: {HALT_NAMES[reason]}; commanding zero "
-                                      "joint velocity")
+            self.get_logger().warning(f"halted at t={k * 1e-9:.3f} s: {HALT_NAMES[reason]}; decelerating the arm "
+                                      "to rest")
             self._publish_diagnostics()
+
+    def _set_status(self, code: int):
+        self._status_counts[code] = self._status_counts.get(code, 0) + 1
+        changed = code != self.status
+        self.status = code
+        self.pub_status.publish(self._Int8(data=code))
+        if changed and code in (STATUS_DECELERATE_FOR_SINGULARITY,):
+            self._warn_throttled(STATUS_TEXT[code])
 
     # ------------------------------------------------------------------------------------------
     # Output
     # ------------------------------------------------------------------------------------------
-    def _publish_tick(self, k: int, u, p_ref, R_ref):
+    def _publish_tick(self, k: int, u, p_ref, R_ref, plan=None):
         stamp = ns_to_stamp(k)
         cmd = self._cmd_msg  # one object, refilled (publish serializes at once; a resend re-publishes the newest)
         cmd.header.stamp = stamp
@@ -707,16 +914,53 @@ class ControllerNode(Node):
             qx, qy, qz, qw = matrix_to_quat(R_ref)
             o = ref.pose.orientation
             o.x, o.y, o.z, o.w = float(qx), float(qy), float(qz), float(qw)
-        fwd = None
+        extra = []  # the interface's messages: (publisher, message)
         if self.pub_fwd is not None:
-            fwd = self._F64(data=[float(x) for x in u])
-        self._last_msgs = (cmd, ref, fwd)
-        self._publish(cmd, ref, fwd)
+            extra.append((self.pub_fwd, self._F64(data=[float(x) for x in u])))
+        if self.pub_twist is not None:
+            extra.append((self.pub_twist, self._twist_msg(stamp, u, plan)))
+        if self.pub_traj is not None:
+            extra.append((self.pub_traj, self._trajectory_msg(stamp, k, plan)))
+        self._last_msgs = (cmd, ref, extra)
+        self._publish(cmd, ref, extra)
 
-    def _publish(self, cmd, ref, fwd):
-        self.pub_cmd.publish(cmd)   # the command first: the sim waits for it
-        if fwd is not None:
-            self.pub_fwd.publish(fwd)
+    def _twist_msg(self, stamp, u, plan):
+        from .command_interfaces import tool_twist
+
+        m = self._TwistStamped()
+        m.header.stamp = stamp
+        m.header.frame_id = self.p["tool_frame"]
+        if plan is not None:
+            tw = tool_twist(plan)
+            m.twist.linear.x, m.twist.linear.y, m.twist.linear.z = (float(x) for x in tw[:3])
+            m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = (float(x) for x in tw[3:])
+        return m  # no plan (no joint state ever): a zero twist
+
+    def _trajectory_msg(self, stamp, k: int, plan):
+        from builtin_interfaces.msg import Duration
+        from trajectory_msgs.msg import JointTrajectoryPoint
+
+        from .command_interfaces import trajectory_points
+
+        m = self._JointTrajectory()
+        m.header.stamp = stamp
+        m.joint_names = list(self.joint_names)
+        if plan is None:
+            return m  # no joint state ever: no points, which JTC takes as "stop where you are"
+        times, Q, QD = trajectory_points(plan, self.p["t_c"], k * 1e-9)
+        for t, q, qd in zip(times, Q, QD):
+            pt = JointTrajectoryPoint()
+            pt.positions = [float(x) for x in q]
+            pt.velocities = [float(x) for x in qd]
+            ns = int(round(t * 1e9))
+            pt.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            m.points.append(pt)
+        return m
+
+    def _publish(self, cmd, ref, extra):
+        for pub, msg in extra:  # the interface's message before the JointState token (see __init__)
+            pub.publish(msg)
+        self.pub_cmd.publish(cmd)
         if ref is not None:
             self.pub_ref.publish(ref)
 
@@ -737,6 +981,11 @@ class ControllerNode(Node):
             "status": self._last_status,
             "halt_code": self.halt,
             "halt_reason": HALT_NAMES[self.halt],
+            "status_code": self.status,
+            "status_text": STATUS_TEXT[self.status],
+            "status_ticks": {STATUS_TEXT[c]: n for c, n in sorted(self._status_counts.items())},
+            "command_interface": self.interface,
+            "condition_number": info.get("condition_number", float("nan")),
             "last_tick_s": self._last_tick_ns * 1e-9 if self._last_tick_ns >= 0 else -1.0,
             "solve_time_ms_last": float(solve[-1]) if solve else 0.0,
             "solve_time_ms_mean": float(np.mean(solve)) if solve else 0.0,
@@ -764,6 +1013,8 @@ class ControllerNode(Node):
             level, message = ERROR, f"halted: {HALT_NAMES[self.halt]}"
         elif self.counts["fallbacks"] or ctl.T_m_fallbacks or self.counts["T_m_stale_ticks"]:
             level, message = WARN, f"running ({self._last_status}); fallbacks or stale inputs counted"
+        elif self.status in (STATUS_DECELERATE_FOR_SINGULARITY, STATUS_DECELERATE_FOR_JOINT_LIMIT):
+            level, message = WARN, f"{STATUS_TEXT[self.status]} ({self._last_status})"
         else:
             level, message = OK, f"running ({self._last_status})"
         self.pub_diag.publish(diagnostic_array(max(self._last_tick_ns, 0), self.get_name(), "arm_mpc_controller",

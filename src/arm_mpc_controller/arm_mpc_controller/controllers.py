@@ -66,6 +66,12 @@ class ControllerConfig:
     # joint_limit_time_s 0 disables it.
     joint_limit_margin: float = 0.05
     joint_limit_time_s: float = 0.25
+    # Singularity deceleration, as MoveIt Servo does it: above the lower condition number of J the command is
+    # scaled down linearly while it moves towards the singularity, to zero at the hard-stop one. Off by default
+    # (0): on the open sea the wrist passes near-singular poses (condition number 26 at p90, ~500 at p99) that
+    # the MPC's Δu weight rides through, and MoveIt Servo's 17 / 30 stalled the arm there (docs/interfaces.md).
+    singularity_lower_threshold: float = 0.0
+    singularity_hard_stop_threshold: float = 0.0
     # Secondary task of every law (the 7-DoF arm has one self-motion the 6-D task leaves free): joint velocity
     # u_posture = q̇_p + posture_gain (q_p - q) towards posture_q, with joint_1 turned with the circle when the
     # reference yaw follows it (then q_p(t) is an exact solution of the task on a still base). 0 disables it.
@@ -94,6 +100,24 @@ class ControllerConfig:
             raise ValueError("joint_limit_margin (rad) and joint_limit_time_s (s) must be >= 0")
         if not 0 < self.T_m_min < self.T_m_max:
             raise ValueError(f"need 0 < T_m_min < T_m_max, got {self.T_m_min}, {self.T_m_max}")
+        if self.singularity_lower_threshold > 0 and not (
+                1.0 <= self.singularity_lower_threshold < self.singularity_hard_stop_threshold):
+            raise ValueError("parameter 'singularity_lower_threshold' must be 0 (off), or >= 1 and below "
+                             f"singularity_hard_stop_threshold, got {self.singularity_lower_threshold}, "
+                             f"{self.singularity_hard_stop_threshold}")
+
+
+@dataclass
+class Plan:
+    """What a command interface other than joint velocities needs of a step (command_interfaces.py)."""
+
+    t_act: float                # the instant the command acts (t + command_delay_s)
+    q: np.ndarray               # the joint state carried over to t_act
+    qd: np.ndarray
+    R0: np.ndarray              # tool rotation in base_link at t_act
+    J: np.ndarray               # 6x7 Jacobian there (base_link axes)
+    u: np.ndarray               # (N_p, 7) the commands planned from t_act on, one per period (the first is sent)
+    T_m: np.ndarray             # the lag the plan assumed
 
 
 @dataclass
@@ -103,6 +127,12 @@ class ControlOutput:
     p_ref_world: np.ndarray     # (3,) the reference at t, in world
     R_ref_world: np.ndarray     # (3, 3)
     info: dict
+    plan: Plan | None = None    # None when the step decelerated (no plan: the arm is brought to rest)
+    # Why the command is held back, for the node's status (MoveIt Servo's codes): the joint-limit damper bound a
+    # joint, the singularity scaling acted, a joint is at its velocity limit.
+    near_joint_limit: bool = False
+    near_singularity: bool = False
+    saturated: bool = False
 
 
 @dataclass
@@ -126,7 +156,8 @@ class PreparedStep:
     qd: np.ndarray
     info: dict
     rejected: bool = False
-    qd_act: np.ndarray | None = None      # joint velocity predicted to the instant the command acts
+    q_act: np.ndarray | None = None       # joint position predicted to the instant the command acts
+    qd_act: np.ndarray | None = None      # joint velocity predicted to it
     p0: np.ndarray | None = None          # end effector in base_link, at that instant
     R0: np.ndarray | None = None
     J: np.ndarray | None = None           # 6x7, base_link axes
@@ -163,6 +194,27 @@ class Controller:
             self.predictor = make_predictor(PredictorParams(kind="cv"))
         self.law = None
         self.mpc = None
+        self._build_law(cfg)
+        self._horizon = self.t_c * np.arange(1, self.N_p + 1)
+        self._lo_sing = float(cfg.singularity_lower_threshold)
+        self._hi_sing = float(cfg.singularity_hard_stop_threshold)
+        self.posture_q = np.asarray(cfg.posture_q, dtype=float)
+        # Joint_1 turns the whole arm about base z; its sign from the model (its axis points down in base_link).
+        self._j1_sign = float(np.sign(self.model.jacobian(self.posture_q)[5, 0]) or 1.0)
+        self.u_prev = np.zeros(self.n)
+        # The commands sent, newest last, as many as can still be on their way to the drive (delay compensation),
+        # plus two periods for a joint state older than the tick (real time: the newest sample, off the grid).
+        n_sent = int(math.ceil(self.delay / self.t_c - 1e-9)) + 3
+        self._sent = deque([np.zeros(self.n)] * n_sent, maxlen=n_sent)
+        self.decelerations = 0        # steps that brought the arm towards rest (halts, rejected inputs)
+        self.steps = 0
+        self.rejected_inputs = 0      # steps refused for non-finite q / qd
+        self.T_m_fallbacks = 0        # steps that used nominal T_m although the law wants the observer's
+        self.T_m_gated = 0            # steps where the gate kept a joint closer to the nominal T_m than to the estimate
+        self.T_m_gate_weight = None   # the gate's weights on the estimate, last step
+        self.clamps = 0               # steps where the facade's final bound clamp changed the law's command
+
+    def _build_law(self, cfg: ControllerConfig):
         if cfg.kind in MPC_KINDS:
             self.mpc = MPC(self.n, cfg.mpc)
         else:
@@ -173,20 +225,40 @@ class Controller:
                 self.law = JacobianTransposeIK(**{**kw, **cfg.ik})
             else:
                 self.law = DampedLeastSquaresIK(**{**kw, **cfg.dls})
-        self._horizon = self.t_c * np.arange(1, self.N_p + 1)
-        self.posture_q = np.asarray(cfg.posture_q, dtype=float)
-        # Joint_1 turns the whole arm about base z; its sign from the model (its axis points down in base_link).
-        self._j1_sign = float(np.sign(self.model.jacobian(self.posture_q)[5, 0]) or 1.0)
-        self.u_prev = np.zeros(self.n)
-        # The commands sent, newest last, as many as can still be on their way to the drive (delay compensation).
-        self._sent = deque([np.zeros(self.n)] * (int(math.ceil(self.delay / self.t_c - 1e-9)) + 1),
-                           maxlen=int(math.ceil(self.delay / self.t_c - 1e-9)) + 1)
-        self.steps = 0
-        self.rejected_inputs = 0      # steps refused for non-finite q / qd
-        self.T_m_fallbacks = 0        # steps that used nominal T_m although the law wants the observer's
-        self.T_m_gated = 0            # steps where the gate kept a joint closer to the nominal T_m than to the estimate
-        self.T_m_gate_weight = None   # the gate's weights on the estimate, last step
-        self.clamps = 0               # steps where the facade's final bound clamp changed the law's command
+
+    # What reconfigure may change while the law runs; everything else shapes its state (the horizon, the
+    # predictor's history, the commands on their way) and is fixed for the node's life.
+    RECONFIGURABLE = ("mpc.Q_pos", "mpc.Q_rot", "mpc.Q_vel", "mpc.R", "mpc.R_u", "mpc.u_max", "mpc.du_max",
+                      "mpc.max_solve_time_s", "mpc.max_iter", "mpc.eps_abs", "mpc.eps_rel", "ik", "dls",
+                      "T_m_min", "T_m_max", "T_m_prior_std", "joint_limit_margin", "joint_limit_time_s",
+                      "singularity_lower_threshold", "singularity_hard_stop_threshold", "posture_gain")
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Apply new gains, weights or limits at run time (ValueError if anything else differs). The law is
+        rebuilt with them (the MPC's solver set up anew); the base history and the commands sent are kept."""
+        import dataclasses
+
+        old, new = self.config, config
+        moved = [f"mpc.{f.name}" for f in dataclasses.fields(MPCParams)
+                 if not _same(getattr(old.mpc, f.name), getattr(new.mpc, f.name))]
+        moved += [f.name for f in dataclasses.fields(ControllerConfig)
+                  if f.name != "mpc" and not _same(getattr(old, f.name), getattr(new, f.name))]
+        fixed = [m for m in moved if m not in self.RECONFIGURABLE]
+        if fixed:
+            raise ValueError(f"{', '.join(fixed)} cannot change while the controller runs")
+        u_max = np.asarray(new.mpc.u_max, dtype=float)
+        du_max = np.asarray(new.mpc.du_max, dtype=float)
+        mpc, law = self.mpc, self.law
+        self.u_max, self.du_max = u_max, du_max
+        try:
+            self._build_law(new)
+        except Exception:
+            self.u_max, self.du_max, self.mpc, self.law = np.asarray(old.mpc.u_max, dtype=float), \
+                np.asarray(old.mpc.du_max, dtype=float), mpc, law
+            raise
+        self.config = new
+        self._lo_sing = float(new.singularity_lower_threshold)
+        self._hi_sing = float(new.singularity_hard_stop_threshold)
 
     @property
     def uses_T_m(self) -> bool:
@@ -225,10 +297,18 @@ class Controller:
         return ref, reference_in_base(ref, p_b, R_b, v_b, w_b)
 
     def _decelerate(self, status: str, info: dict, p_ref, R_ref) -> ControlOutput:
-        u = fallback_command(self.u_prev, np.zeros(self.n), self.u_max, self.du_max)
-        self._emit(u)
+        u = self.decelerate()
         info.setdefault("solve_time_ms", 0.0)
         return ControlOutput(u, status, p_ref, R_ref, info)
+
+    def decelerate(self) -> np.ndarray:
+        """The next command towards rest within the acceleration limits (a halt: stale or bad inputs); zero once
+        the previous one was."""
+        self.decelerations += 1
+        u = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), np.zeros(self.n), self.u_max,
+                             self.du_max)
+        self._emit(u)
+        return u
 
     def step(self, t: float, q, qd, T_m=None, T_m_std=None) -> ControlOutput:
         """The command for the control tick at t (s) from joint positions/velocities and the observer's T_m (and
@@ -255,9 +335,11 @@ class Controller:
             _, view.horizon_ref = self._ref_in_base(times, pred)
         return view
 
-    def prepare(self, t: float, q, qd, base_view: "BaseView | None" = None) -> "PreparedStep":
+    def prepare(self, t: float, q, qd, base_view: "BaseView | None" = None, state_age: float = 0.0) -> "PreparedStep":
         """The part of a step that needs no T_m: kinematics, prediction, X_d (in lockstep the node may run it
-        while the observer still works on the tick, then calls finish with its T_m). Call finish exactly once."""
+        while the observer still works on the tick, then calls finish with its T_m). Call finish exactly once.
+        state_age: how long before t the joint state was measured (real time: the newest sample; the arm is
+        carried over it too)."""
         self.steps += 1
         q = np.asarray(q, dtype=float).reshape(-1)
         qd = np.asarray(qd, dtype=float).reshape(-1)
@@ -268,9 +350,9 @@ class Controller:
             info = base_view.info if base_view is not None else self._base_info()
             return PreparedStep(t, q, qd, info, rejected=True)
         view = base_view if base_view is not None else self.prepare_base(t)
-        q_act, qd_act = self.carry_over_delay(q, qd)
+        q_act, qd_act = self.carry_over_delay(q, qd, state_age)
         p0, R0, J = self.model.fk_jacobian(q_act)
-        prep = PreparedStep(t, q, qd, view.info, qd_act=qd_act, p0=p0, R0=R0, J=J,
+        prep = PreparedStep(t, q, qd, view.info, q_act=q_act, qd_act=qd_act, p0=p0, R0=R0, J=J,
                             u_posture=self.posture_velocity(t + self.delay, q_act), view=view,
                             u_bounds=self.joint_limit_bounds(q_act))
         if self.mpc is not None:
@@ -284,6 +366,7 @@ class Controller:
             return self._decelerate("rejected_input", info, np.full(3, np.nan), np.eye(3))
         J, p0, R0, qd = prep.J, prep.p0, prep.R0, prep.qd_act
         p_ref_w, R_ref_w = prep.view.p_ref_w, prep.view.R_ref_w
+        u_seq = None
         if self.mpc is not None:
             tm, src = self._choose_T_m(T_m, T_m_std)
             info["T_m_source"] = src
@@ -292,6 +375,7 @@ class Controller:
             x0 = np.concatenate([p0, np.zeros(3)])
             res = self.mpc.solve(J, x0, qd, tm, prep.X_d, self.u_prev, prep.u_posture, prep.u_bounds)
             u, status = res.u, res.status
+            u_seq = res.u_sequence
             info.update(solve_time_ms=1e3 * res.solve_time_s, total_time_ms=1e3 * res.total_time_s,
                         iterations=res.iterations, active_constraints=res.active_constraints,
                         mpc_failures=self.mpc.failures, mpc_rejected_inputs=self.mpc.rejected_inputs,
@@ -302,29 +386,75 @@ class Controller:
             xdot_ref = np.concatenate([v_rb[0], w_rb[0]])
             u = np.asarray(self.law.command(J, e, xdot_ref, self.u_prev, prep.u_posture), dtype=float)
             status = "ok"
+            tm = self.T_m_nominal
             info.update(solve_time_ms=0.0, iterations=0, active_constraints=0)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
             self.rejected_inputs += 1
             return self._decelerate("law_non_finite", info, p_ref_w, R_ref_w)
+        scale, cond = self.singularity_scale(prep.q_act, J, u)
+        info["condition_number"] = cond
+        if scale < 1.0:
+            u = scale * u
+        near_limit = False
         if prep.u_bounds is not None:  # the joint-limit damper, where Δu can reach it this period
             u_prev = np.clip(self.u_prev, -self.u_max, self.u_max)
-            u = np.clip(u, np.minimum(prep.u_bounds[0], u_prev + self.du_max),
-                        np.maximum(prep.u_bounds[1], u_prev - self.du_max))
+            u_b = np.clip(u, np.minimum(prep.u_bounds[0], u_prev + self.du_max),
+                          np.maximum(prep.u_bounds[1], u_prev - self.du_max))
+            near_limit = bool(np.any(np.abs(u_b - u) > 1e-9))
+            u = u_b
         u_safe = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), u, self.u_max, self.du_max)
         if np.max(np.abs(u_safe - u)) > 1e-9:
             self.clamps += 1
         info["clamps"] = self.clamps
         self._emit(u_safe)
-        return ControlOutput(u_safe, status, p_ref_w, R_ref_w, info)
+        # The plan from the instant the command acts: the command sent, then the MPC's later moves (held after
+        # N_c), or the baseline's command held; over N_p periods.
+        seq = np.repeat(u_safe[None, :], self.N_p, axis=0)
+        if u_seq is not None and len(u_seq) > 1:
+            later = np.asarray(u_seq[1:], dtype=float)
+            m = min(len(later), self.N_p - 1)
+            seq[1:1 + m] = later[:m]
+            seq[1 + m:] = later[m - 1] if m > 0 else u_safe
+        plan = Plan(prep.t + self.delay, prep.q_act, qd, R0, J, seq, np.asarray(tm, dtype=float))
+        return ControlOutput(u_safe, status, p_ref_w, R_ref_w, info, plan=plan, near_joint_limit=near_limit,
+                             near_singularity=scale < 1.0,
+                             saturated=bool(np.any(np.abs(u_safe) >= self.u_max * (1.0 - 1e-3))))
 
-    def carry_over_delay(self, q: np.ndarray, qd: np.ndarray):
-        """The joint state at t + command_delay_s: the lag model (nominal T_m) under the commands already sent
-        that act in that interval (the one sent j ticks ago acts from t - j·t_c + delay on)."""
-        if self.delay <= 0:
+    def halt_plan(self, q, qd, t: float, u: np.ndarray) -> Plan:
+        """The plan of a halt tick (for the twist and trajectory interfaces): from the newest good joint state,
+        the command u, then on towards zero by du_max per period, then zero."""
+        q = np.asarray(q, dtype=float)
+        seq = np.empty((self.N_p, self.n))
+        cur = np.asarray(u, dtype=float)
+        for j in range(self.N_p):
+            seq[j] = cur
+            cur = fallback_command(cur, np.zeros(self.n), self.u_max, self.du_max)
+        _, R0, J = self.model.fk_jacobian(q)
+        return Plan(t + self.delay, q, np.asarray(qd, dtype=float), R0, J, seq, self.T_m_nominal)
+
+    def singularity_scale(self, q: np.ndarray, J: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+        """(factor on the command, condition number of J): 1 unless J's condition number is above the lower
+        threshold and the command moves towards the singularity; then linear down to 0 at the hard stop."""
+        sv = np.linalg.svd(J, compute_uv=False)
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+        if self._lo_sing <= 0 or cond <= self._lo_sing:
+            return 1.0, cond
+        sv_next = np.linalg.svd(self.model.jacobian(q + u * self.t_c), compute_uv=False)
+        cond_next = float(sv_next[0] / sv_next[-1]) if sv_next[-1] > 0 else math.inf
+        if cond_next <= cond:
+            return 1.0, cond  # moving away from it: no need to slow down
+        return float(np.clip((self._hi_sing - cond) / (self._hi_sing - self._lo_sing), 0.0, 1.0)), cond
+
+    def carry_over_delay(self, q: np.ndarray, qd: np.ndarray, age: float = 0.0):
+        """The joint state at t + command_delay_s from the one measured at t - age: the lag model (nominal T_m)
+        under the commands already sent that act in that interval (the one sent j ticks ago acts from
+        t - j·t_c + delay on; before the oldest one kept, that one)."""
+        age = max(float(age), 0.0)
+        if self.delay <= 0 and age <= 0:
             return q, qd
         q, qd = q.copy(), qd.copy()
         sent = list(self._sent)  # newest last: u of ticks k-1, k-2, ... reversed
-        t0 = 0.0                 # time since the tick, over the interval [0, delay)
+        t0 = -age                # time since the tick, over the interval [-age, delay)
         for j in range(len(sent), 0, -1):
             end = self.delay - (j - 1) * self.t_c  # when the one sent after it takes over
             if end <= t0:
@@ -401,6 +531,21 @@ class Controller:
             "T_m_fallbacks": self.T_m_fallbacks,
             "T_m_gated_steps": self.T_m_gated,
         }
+
+
+def _same(a, b) -> bool:
+    """Equal values, for configurations that hold arrays (compared element-wise) or dataclasses of them."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(a) and dataclasses.is_dataclass(b):
+        return type(a) is type(b) and all(_same(getattr(a, f.name), getattr(b, f.name))
+                                          for f in dataclasses.fields(a))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    try:
+        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    except (TypeError, ValueError):
+        return a == b
 
 
 def world_ee_pose(p_b_ee, R_b_ee, usv_p, usv_R, offset: BaseOffset):

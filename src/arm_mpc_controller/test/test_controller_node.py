@@ -11,8 +11,10 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from rclpy.parameter import Parameter  # noqa: E402
 
-from arm_mpc_controller.controller_node import (HALT_BAD_JOINT_STATE, HALT_BASE_STALE, ControllerNode,  # noqa: E402
-                                                config_from_params, spec_for)
+from arm_mpc_controller.controller_node import (HALT_BAD_JOINT_STATE, HALT_BASE_STALE,  # noqa: E402
+                                                STATUS_DECELERATE_FOR_JOINT_LIMIT, STATUS_HALT_BASE_STALE,
+                                                STATUS_OK, STATUS_SATURATED, ControllerNode, config_from_params,
+                                                spec_for)
 from arm_mpc_controller.controllers import Controller  # noqa: E402
 from gen3_sim.node_utils import ParameterError, ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
 
@@ -203,22 +205,35 @@ def test_lockstep_waits_for_T_m_and_for_base(ros):
         f.close()
 
 
-def test_watchdog_halts_with_zero_velocity_when_base_motion_stops(ros):
+def test_a_stale_base_decelerates_the_arm_to_rest_within_the_acceleration_limits(ros):
     f = Feeder(ros, "dls_node", lockstep_input_timeout_s=0.2, base_timeout_s=0.05, diagnostics_period_s=0.2)
+    status = []
+    from std_msgs.msg import Int8
+
+    f.node.create_subscription(Int8, "/dls_node/status", lambda m: status.append(m.data), reliable_qos())
     try:
         f.base(0)
         for k in range(3):
-            f.joint_state(k * TC_NS, q=np.array(Q_HOME) + 0.1)  # off the reference: the law would move
+            f.joint_state(k * TC_NS, q=np.array(Q_HOME) + 0.1)  # off the reference: the law moves the arm
         assert f.spin_until(lambda: len(f.commands) == 3)
-        assert np.max(np.abs(f.commands[-1].velocity)) > 0
-        f.joint_state(10 * TC_NS, q=np.array(Q_HOME) + 0.1)  # base now 0.1 s old, and nothing newer comes
-        assert f.spin_until(lambda: len(f.commands) == 4, timeout=3.0)
-        assert stamp_to_ns(f.commands[-1].header.stamp) == 10 * TC_NS
-        assert np.all(np.array(f.commands[-1].velocity) == 0.0)
+        moving = np.array(f.commands[-1].velocity)
+        assert np.max(np.abs(moving)) > 0
+        for k in range(10, 40):  # the base is 0.1 s old at tick 10 and nothing newer comes
+            f.joint_state(k * TC_NS, q=np.array(Q_HOME) + 0.1)
+        assert f.spin_until(lambda: len(f.commands) == 33, timeout=5.0)
+        assert stamp_to_ns(f.commands[3].header.stamp) == 10 * TC_NS
+        u = np.array([c.velocity for c in f.commands[2:]])
+        du_max = np.array(spec_for("dls_node")["a_max"].default) * TC_NS * 1e-9
+        assert np.all(np.abs(np.diff(u, axis=0)) <= du_max + 1e-12)  # within the acceleration limits
+        assert np.max(np.abs(u[1])) > 0                               # not a jump to zero ...
+        assert np.all(u[-1] == 0.0)                                    # ... but at rest in the end
         assert f.spin_until(lambda: f.diags and f.last_diag()["halt_code"] == str(HALT_BASE_STALE))
         d = f.last_diag()
         assert d["halt_reason"] == "base_motion_stale" and int(d["base_wait_timeouts"]) >= 1
+        assert d["status_code"] == str(STATUS_HALT_BASE_STALE) and d["status_text"] == "halted: base motion stale"
         assert f.diags[-1].status[0].level == bytes([2])
+        assert f.spin_until(lambda: status and status[-1] == STATUS_HALT_BASE_STALE)
+        assert status[0] in (STATUS_OK, STATUS_SATURATED, STATUS_DECELERATE_FOR_JOINT_LIMIT)
     finally:
         f.close()
 
@@ -287,3 +302,193 @@ def test_config_yaml_matches_the_parameter_tables():
         assert set(values) == set(spec)
         for k, p in spec.items():
             assert values[k] == (list(p.default) if isinstance(p.default, tuple) else p.default), (node, k)
+
+
+# -- real time: the node's own timer, joint states as a robot gives them --------------------------------------
+class Clocked(Feeder):
+    """A Feeder that also drives /clock (the node runs on sim time), one millisecond at a time."""
+
+    def __init__(self, ctx, node_name="dls_node", **params):
+        from rosgraph_msgs.msg import Clock
+
+        super().__init__(ctx, node_name, mode="realtime", use_sim_time=True, **params)
+        self.Clock = Clock
+        self.pub_clock = self.node.create_publisher(Clock, "/clock", reliable_qos())
+        self.spin_until(lambda: self.pub_clock.get_subscription_count() > 0, 5.0)
+
+    def clock(self, ns):
+        self.pub_clock.publish(self.Clock(clock=ns_to_stamp(ns)))
+
+
+def _run_clocked(f, seconds, rate_hz, seed, js_until=None, q_offset=0.1):
+    """Publish, in time order, /clock every 1 ms, the base at 100 Hz and joint states at rate_hz with a random
+    phase, ±0.2 ms jitter and 1 % dropped, spinning the executor as a robot's topics would arrive."""
+    rng = np.random.default_rng(seed)
+    period = int(1e9 / rate_hz)
+    t_js = rng.integers(0, period) + np.arange(int(seconds * rate_hz)) * period
+    t_js = np.sort(t_js + rng.integers(-200_000, 200_000, t_js.size))
+    t_js = [int(t) for t in t_js if t > 0 and rng.uniform() > 0.01 and (js_until is None or t <= js_until)]
+    js_i = 0
+    for ms in range(int(seconds * 1000) + 1):
+        now = ms * 1_000_000
+        while js_i < len(t_js) and t_js[js_i] <= now:
+            f.joint_state(t_js[js_i], q=np.array(Q_HOME) + q_offset)
+            js_i += 1
+        if ms % 10 == 5:
+            f.base(now)
+        f.clock(now)
+        for _ in range(4):
+            f.ex.spin_once(timeout_sec=0)
+    return t_js
+
+
+@pytest.mark.parametrize("rate_hz", [250, 500, 1000])
+def test_realtime_ticks_on_its_timer_whatever_the_joint_states_rate_and_phase(ros, rate_hz):
+    f = Clocked(ros, "dls_node")
+    try:
+        t_js = _run_clocked(f, 1.0, rate_hz, seed=rate_hz)
+        n_timer = len(f.commands)
+        stamps = np.array(f.stamps())
+        # one command per control period of ROS time, stamped with the time it was computed: on the timer's
+        # 10 ms grid (the clock moves in 1 ms steps), not on the joint states' stamps
+        assert 90 <= len(stamps) <= 101, (stamps[:5], np.diff(stamps))
+        assert np.all(np.diff(stamps) == TC_NS)
+        assert rate_hz == 1000 or not set(stamps.tolist()) & set(t_js[1:])
+        u = np.array([c.velocity for c in f.commands])
+        assert np.all(np.isfinite(u)) and np.max(np.abs(u[-1])) > 0  # the law drives the offset arm back
+        assert f.ctl.halt == 0 and f.ctl.counts["halted_ticks"] <= 1
+        # The clock then stands (its source gone with the joint states): the wall-clock watchdog decelerates
+        f.spin_for(0.3)
+        assert len(f.commands) > n_timer and f.ctl.halt == 3
+    finally:
+        f.close()
+
+
+def test_realtime_joint_states_that_stop_bring_the_arm_to_rest(ros):
+    from std_msgs.msg import Int8
+
+    from arm_mpc_controller.controller_node import STATUS_HALT_JOINT_STATES_STALE
+
+    f = Clocked(ros, "dls_node", joint_state_timeout_s=0.05)
+    status = []
+    f.node.create_subscription(Int8, "/dls_node/status", lambda m: status.append(m.data), reliable_qos())
+    try:
+        _run_clocked(f, 1.0, 1000, seed=3, js_until=500_000_000)  # the joint states stop at 0.5 s, time goes on
+        f.spin_for(0.2)
+        stamps = np.array(f.stamps())
+        u = np.array([c.velocity for c in f.commands])
+        late = stamps > 560_000_000
+        assert late.sum() >= 30 and np.all(u[late][-1] == 0.0)
+        du_max = np.array(spec_for("dls_node")["a_max"].default) * TC_NS * 1e-9
+        assert np.all(np.abs(np.diff(u, axis=0)) <= du_max + 1e-12)
+        assert f.ctl.halt == 3 and status[-1] == STATUS_HALT_JOINT_STATES_STALE
+    finally:
+        f.close()
+
+
+# -- ros2 param set ---------------------------------------------------------------------------------------
+def test_param_set_applies_gains_and_limits_and_refuses_the_rest_with_a_reason(ros):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    f = Feeder(ros, "dls_node")
+    try:
+        client = AsyncParameterClient(f.node, "dls_node")
+        assert f.spin_until(lambda: client.services_are_ready(), 5.0)
+
+        def set_(**kv):
+            fut = client.set_parameters([Parameter(k, value=v) for k, v in kv.items()])
+            assert f.spin_until(fut.done, 5.0)
+            return [(r.successful, r.reason) for r in fut.result().results]
+
+        # a dynamic gain: applied to the running law
+        assert set_(dls_gain=20.0) == [(True, "")]
+        assert np.allclose(f.ctl.controller.law.K, 20.0) and f.ctl.p["dls_gain"] == 20.0
+        # a limit within the URDF's: applied; above it: refused, and the law keeps the old one
+        (ok, why), = set_(u_max=[1.0] * 7)
+        assert ok, why
+        assert ok and np.allclose(f.ctl.controller.u_max, 1.0)
+        (ok, why), = set_(u_max=[5.0] * 7)
+        assert not ok and "u_max" in why and "at most" in why and np.allclose(f.ctl.controller.u_max, 1.0)
+        # out of its declared range: refused by the descriptor
+        (ok, why), = set_(dls_gain=-1.0)
+        assert not ok and f.ctl.controller.law.K[0] == 20.0
+        # the wrong length
+        (ok, why), = set_(Q_pos=[1.0, 2.0])
+        assert not ok and "Q_pos" in why
+        # read-only: the horizon and the law shape the running state
+        (ok, why), = set_(N_p=10)
+        assert not ok and "read-only" in why.lower() and f.ctl.p["N_p"] == 20
+        assert f.ctl.counts["parameter_updates"] == 2
+        client.destroy() if hasattr(client, "destroy") else None
+    finally:
+        f.close()
+
+
+def test_the_declared_ranges_reach_the_descriptors(ros):
+    f = Feeder(ros, "mpc_node")
+    try:
+        d = f.ctl.describe_parameter("t_c")
+        assert d.read_only and d.floating_point_range[0].from_value == 0.001
+        d = f.ctl.describe_parameter("N_p")
+        assert d.read_only and d.integer_range[0].to_value == 200
+        d = f.ctl.describe_parameter("dls_gain")
+        assert not d.read_only and d.floating_point_range[0].to_value == 1000.0
+    finally:
+        f.close()
+    with pytest.raises(ParameterError, match="joint_limit_time_s"):
+        ControllerNode("mpc_node", context=ros, parameter_overrides=[Parameter("joint_limit_time_s", value=50.0)])
+
+
+# -- the node's messages, as a consumer takes them -----------------------------------------------------
+@pytest.mark.parametrize("interface", ["forward_velocity", "twist", "joint_trajectory"])
+def test_each_interface_message_has_the_type_frame_units_and_joint_order_a_driver_expects(ros, interface):
+    from gen3_sim.model import load_gen3_model
+
+    MODEL = load_gen3_model()
+    f = Feeder(ros, "dls_node", command_interface=interface, command_delay_s=0.002, lockstep_input_timeout_s=5.0)
+    try:
+        from std_msgs.msg import Float64MultiArray
+        from geometry_msgs.msg import TwistStamped
+        from trajectory_msgs.msg import JointTrajectory
+        from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+
+        topic, typ = {"forward_velocity": ("/forward_velocity_controller/commands", Float64MultiArray),
+                      "twist": ("/twist_controller/commands", TwistStamped),
+                      "joint_trajectory": ("/joint_trajectory_controller/joint_trajectory", JointTrajectory)}[interface]
+        got = []
+        f.node.create_subscription(typ, topic, got.append, reliable_qos())
+        assert f.spin_until(lambda: f.node.count_publishers(topic) > 0)
+        f.spin_for(0.2)
+        q = np.asarray(Q_HOME) + np.array([0.1, -0.05, 0.05, 0.1, -0.1, 0.05, 0.1])  # off the reference
+        for k in range(3):
+            f.base(k * TC_NS)
+            f.joint_state(k * TC_NS, q=q)
+        assert f.spin_until(lambda: len(f.commands) == 3 and len(got) == 3)
+        cmd = f.commands[-1]
+        u = np.array(cmd.velocity)  # the JointState, by name (NAMES is the URDF's order)
+        assert list(cmd.name) == NAMES and np.max(np.abs(u)) > 0
+        m = got[-1]
+        if interface == "forward_velocity":
+            assert len(m.data) == 7 and np.allclose(m.data, u)  # URDF order, rad/s
+        elif interface == "twist":
+            assert m.header.frame_id == "end_effector_link" and stamp_to_ns(m.header.stamp) == 2 * TC_NS
+            tw = np.array([m.twist.linear.x, m.twist.linear.y, m.twist.linear.z,
+                           m.twist.angular.x, m.twist.angular.y, m.twist.angular.z])
+            # back through the robot's side: base axes, and the joint velocities the twist stands for
+            from gen3_sim.command_interfaces import base_twist_from_tool
+
+            # the plan's kinematics are at the instant the command acts; the arm barely moves in 2 ms
+            _, R0, J = MODEL.fk_jacobian(q)
+            assert np.linalg.norm(tw[:3]) < 1.0 and np.linalg.norm(tw[3:]) < 3.0  # m/s and rad/s, not mm or deg
+            assert np.allclose(base_twist_from_tool(R0, tw), J @ u, atol=2e-3 * max(1.0, np.abs(J @ u).max()))
+        else:
+            assert list(m.joint_names) == NAMES and stamp_to_ns(m.header.stamp) == 2 * TC_NS
+            assert len(m.points) == 21
+            t0 = m.points[0].time_from_start
+            assert t0.sec == 0 and t0.nanosec == 2_000_000  # the first point: when the command acts
+            dt = [(p.time_from_start.sec * 1e9 + p.time_from_start.nanosec) for p in m.points]
+            assert np.allclose(np.diff(dt), TC_NS)
+            assert np.allclose(m.points[0].positions, q, atol=1e-3)  # where the arm is: no jump
+            assert np.allclose(m.points[0].velocities, u)  # rad/s: the command, as the JointState
+    finally:
+        f.close()

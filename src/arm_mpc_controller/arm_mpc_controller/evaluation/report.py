@@ -81,8 +81,30 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
             )
     lines += ["", "Attitude error: the full angle between the plate's and the reference's orientation (yaw included); "
               "tilt: the plate normal's angle from the reference's (roll and pitch, as the paper's Fig. 3).", ""]
-    lines += [*floor_lines(runs, scenarios), *improvement_lines(runs)]
+    lines += [*floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs)]
     return "\n".join(lines) + "\n"
+
+
+def timing_lines(runs: list[dict]) -> list[str]:
+    """Real time: how each run kept time (the commands' age on arrival at the sim, deadline misses, the observer's
+    periods, the controller's overruns); command interfaces other than joint velocities are named."""
+    rt = [r for r in runs if r.get("mode") == "realtime"]
+    out = []
+    if rt:
+        out += ["Real time (per run): command age on arrival p50 / p99 (ms), deadline misses (commands older than a "
+                "period), the share of periods the observer published in, the controller's ticks longer than a period.",
+                "", "| run | latency p50 / p99 (ms) | deadline misses | observer periods (%) | controller overruns |",
+                "|---|---|---|---|---|"]
+        for r in rt:
+            name = f"{r['scenario']} {r['controller']}" + (f" seed {r['seed']}" if r.get("seed", 1) != 1 else "")
+            out.append(f"| {name} | {_fmt(r.get('command_latency_ms_p50'), 1)} / {_fmt(r.get('command_latency_ms_p99'), 1)} "
+                       f"| {r.get('deadline_misses')} | {_fmt(r.get('observer_periods_published_pct'), 1)} "
+                       f"| {_fmt(r.get('controller_overruns'), 0)} |")
+        out.append("")
+    ifaces = sorted({r.get("command_interface", "joint_velocity") for r in runs} - {"joint_velocity"})
+    if ifaces:
+        out += [f"Command interface: {', '.join(ifaces)} (the controller drives the arm through it).", ""]
+    return out
 
 
 def floor_lines(runs: list[dict], scenarios: list[str]) -> list[str]:
