@@ -114,6 +114,7 @@ class Run:
     seed: int = 1  # make_bags seed of the bag (1 = the bundled one)
     world: str = "ideal"  # config/worlds/<world>.yaml, or a path
     prefix: str = ""  # put before the name (the world's, when a campaign runs several)
+    command_interface: str = "joint_velocity"  # what the controller drives the (simulated) arm through
 
     @property
     def name(self) -> str:
@@ -206,7 +207,13 @@ def run_overrides(run: Run) -> dict:
         player["base_topic"] = run.base_topic
     if run.mode == "realtime":
         player["follow_clock"] = True  # the sim's wall-paced /clock: one clock for the whole graph
-    controller = {**w.get(run.controller_node, {}), "controller": run.controller, "mode": run.mode}
+    controller = {**w.get(run.controller_node, {}), "controller": run.controller, "mode": run.mode,
+                  "command_interface": run.command_interface}
+    observer = {**w.get("observer_node", {}), "mode": run.mode}
+    if run.mode == "realtime":
+        # One clock for the graph: the sim's wall-paced /clock. The controller's and the observer's timers run on
+        # it, as they would on the system clock of a robot's computer.
+        controller["use_sim_time"] = observer["use_sim_time"] = True
     control_rate_topic = sim_control_joint_states_topic()
     if control_rate_topic:
         controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
@@ -220,6 +227,7 @@ def run_overrides(run: Run) -> dict:
     out = {
         "player_node": {"ros__parameters": player},
         "sim_node": {"ros__parameters": {**w.get("sim_node", {}), "mode": run.mode, "duration_s": run.duration_s,
+                                         "command_interface": run.command_interface,
                                          "base_motion_source": "topics",
                                          "start_gate_topic": START_GATE_TOPIC,
                                          # each realisation of a sea state its own sensor noise too
@@ -227,7 +235,7 @@ def run_overrides(run: Run) -> dict:
                                          "plant_seed": int(w.get("sim_node", {}).get("plant_seed", 0)) + run.seed,
                                          # observer, controller and recorder listen before tick 0 goes out
                                          "lockstep_min_subscribers": 3}},
-        "observer_node": {"ros__parameters": dict(w.get("observer_node", {}))},
+        "observer_node": {"ros__parameters": observer},
         run.controller_node: {"ros__parameters": controller},
     }
     if world.estimator:
@@ -245,6 +253,9 @@ def params_args(run: Run, config_file: str) -> list[str]:
     return ["--ros-args", "--params-file", str(CONFIG / config_file), "--params-file", str(overrides)]
 
 
+REALTIME_NICE = 5  # niceness of the simulator and the player in real time (see execute_run)
+
+
 def _die_with_parent():
     """Children get SIGTERM if this script dies, even by SIGKILL (Linux prctl PR_SET_PDEATHSIG)."""
     try:
@@ -260,11 +271,17 @@ class ProcessGroup:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
-    def start(self, role: str, cmd: list[str], env: dict, log: Path) -> None:
+    def start(self, role: str, cmd: list[str], env: dict, log: Path, nice: int = 0) -> None:
         self.logs[role] = log
         fh = open(log, "wb")
+
+        def pre():
+            _die_with_parent()
+            if nice:
+                os.nice(nice)
+
         self.procs[role] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+                                            stdin=subprocess.DEVNULL, preexec_fn=pre)
         fh.close()
 
     def exited_unreaped(self) -> bool:
@@ -347,7 +364,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
     try:
         executor = make_executor_for(context)
         sim_ov = run_overrides(run)["sim_node"]["ros__parameters"]
-        recorder = Recorder(bag_out, context=context, transient_local_topics=sim_evaluation_topics(sim_ov))
+        recorder = Recorder(bag_out, context=context, transient_local_topics=sim_evaluation_topics(sim_ov),
+                            exclude_topics=(sim_config(sim_ov)["joint_states_topic"],) if run.mode == "realtime" else ())
         executor.add_node(recorder)
         gate = StartGate(context)
         executor.add_node(gate.node)
@@ -362,17 +380,22 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             env = workspace_env(run.domain_id)
             # Everyone but the clock master first; the sim (which starts the run) once the recorder hears them
             # all, so the recording holds every message from tick 0 on.
+            # Real time: the stand-ins for the sea and the arm's hardware (player, sim), which a robot's computer does
+            # not run, yield the CPU to the nodes that would run there (observer, estimator, controller).
+            nice = {"player": REALTIME_NICE, "sim": REALTIME_NICE} if run.mode == "realtime" else {}
             for role in ("observer", "player") + (("estimator",) if run.world_def.estimator else ()):
                 pkg, exe, _node, cfg = NODES[role]
-                group.start(role, [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / f"{role}.log")
+                group.start(role, [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / f"{role}.log",
+                            nice=nice.get(role, 0))
             group.start("controller", [str(executable("arm_mpc_controller", run.controller_node)), *ros_args], env,
                         run.out_dir / "controller.log")
             fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
             if fault is None:
                 pkg, exe, _node, cfg = NODES["sim"]
                 fault = start_sim_gated(executor, recorder, group, gate, lambda: group.start(
-                    "sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log"),
-                    sim_output_topics(sim_ov))
+                    "sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log",
+                    nice=nice.get("sim", 0)),
+                    [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
         last_print = 0.0
         sim_done = fault is not None
         cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
@@ -595,7 +618,13 @@ def parse_args(argv=None):
                     help="realisations per bundled scenario: the bundled bag plus N-1 bags generated with make_bags "
                          "seeds 2..N (same sea state) into <out>/bags/ (default 1)")
     ap.add_argument("--duration", type=float, default=60.0, help="sim seconds per run (default 60)")
-    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                    help="lockstep: the sim waits for every tick's inputs (deterministic, as fast as the machine "
+                         "allows); realtime: paced by the wall clock, every node on its own timer (default lockstep)")
+    ap.add_argument("--command-interface", default="joint_velocity",
+                    choices=["joint_velocity", "forward_velocity", "twist", "joint_trajectory"],
+                    help="what the controller drives the arm through (ros2_kortex's interfaces; README 'On a real "
+                         "Gen3'); the sim takes each (default joint_velocity)")
     ap.add_argument("--world", nargs="+", default=["ideal"], metavar="WORLD",
                     help="what lies between the truth and the controllers: a name of config/worlds/ (ideal: the "
                          "truth relayed; realistic: sensors and an estimator) or the path of your own world file; "
@@ -670,7 +699,7 @@ def plan_runs(args) -> list[Run]:
                 for c in controllers:
                     runs.append(Run(s, Path(bag).resolve(), c, args.duration, args.mode,
                                     args.out / f"{prefix}{s}_{c}{suffix}", (base + len(runs)) % 232 + 1,
-                                    args.base_topic, seed, world_arg, prefix))
+                                    args.base_topic, seed, world_arg, prefix, args.command_interface))
     return runs
 
 
@@ -697,6 +726,14 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "mpc_solve_ms_p50": solve[0] if run.controller in MPC_CONTROLLERS else None,
         "mpc_solve_ms_p99": solve[1] if run.controller in MPC_CONTROLLERS else None,
         "deadline_misses": int(last_diag(rec, "sim_node", "deadline_misses") or 0),
+        # real time: the share of control periods the observer published an estimate in, and the controller's ticks
+        # that took longer than a period
+        "observer_periods_published_pct": (None if rec.tm_est is None else
+                                           100.0 * len(rec.tm_est[0]) / (run.duration_s / float(sim_config()["control_period"]) + 1)),
+        "controller_overruns": last_diag(rec, run.controller_node, "overruns"),
+        "command_latency_ms_p50": last_diag(rec, "sim_node", "command_latency_ms_p50"),
+        "command_latency_ms_p99": last_diag(rec, "sim_node", "command_latency_ms_p99"),
+        "command_interface": run.command_interface,
         "time_constant_error_pct": m["time_constant_error_pct"],
         # what the controllers saw of the vessel against the truth, and the joint-velocity noise the world applied
         "base_estimate_rms_position_cm": base_err["position_cm"],

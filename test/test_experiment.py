@@ -45,11 +45,11 @@ def _children_of_workspace(domain: int) -> list[str]:
     return found
 
 
-def _run_in_process(tmp_path, controller, duration="3", scenario="open_sea", name="a"):
+def _run_in_process(tmp_path, controller, duration="3", scenario="open_sea", name="a", extra=()):
     out = tmp_path / name
     code = run_experiment.main(["--scenario", scenario, "--controller", controller, "--duration", duration,
                                 "--warmup", "1", "--in-process", "--quiet", "--out", str(out),
-                                "--domain-base", str(_domain())])
+                                "--domain-base", str(_domain()), *extra])
     assert code == 0
     return json.loads((out / "summary.json").read_text()), out
 
@@ -66,6 +66,16 @@ def test_in_process_graph_tracks_the_reference(tmp_path):
     for f in ("summary.md", "fig3_attitude.png", "fig4_position.png"):
         assert (out / f).is_file()
     assert list((out / "open_sea_mpc" / "recording").glob("*.mcap"))
+
+
+@pytest.mark.parametrize("interface", ["twist", "joint_trajectory"])
+def test_the_loop_runs_through_the_robots_command_interfaces(tmp_path, interface):
+    # The controller drives the sim through ros2_kortex's twist / trajectory paths instead of joint velocities
+    # (the 40 Hz high-level hold and the robot's own resolved rate; JTC on a position servo): still tracking.
+    rows, _ = _run_in_process(tmp_path, "mpc", extra=("--command-interface", interface))
+    (row,) = rows
+    assert row["command_interface"] == interface
+    assert row["mean_position_error_cm"] < 5.0 and row["mean_attitude_error_deg"] < 2.0, row
 
 
 def test_lockstep_runs_are_deterministic(tmp_path):
@@ -87,6 +97,8 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     assert row["mode"] == "realtime"
     assert 0.7 < row["realtime_factor"] < 1.3
     assert row["mean_position_error_cm"] < 1.0 and row["mean_attitude_error_deg"] < 1.0, row
+    # the observer publishes on its own timer (ROS time, the sim's /clock): most periods, whatever the load
+    assert row["observer_periods_published_pct"] > 50.0, row
 
 
 def test_interrupted_run_leaves_no_process(tmp_path):

@@ -38,13 +38,15 @@ KNOWN_TOPICS = {
 
 class Recorder(Node):
     def __init__(self, out_path: str | Path, context=None, discover_period_s: float = 0.25,
-                 transient_local_topics=()):
+                 transient_local_topics=(), exclude_topics=()):
         """transient_local_topics: topics whose publishers offer transient local durability (the sim's evaluation
         outputs): subscribed that way, the recording gets their messages from the first on even if the match came
-        late.
+        late. exclude_topics: not recorded (real time leaves out the 1 kHz joint states, whose delivery to one more
+        reader costs CPU the control loop needs on a small machine).
         (A transient-local subscription does not match a volatile publisher: only name topics that offer it.)"""
         super().__init__("recorder", context=context)
         self._transient_local = set(transient_local_topics)
+        self._exclude = self.excluded = frozenset(exclude_topics)
         self._writer = BagWriter(out_path)
         self.mcap_path = self._writer.mcap_path
         self.sim_time_ns = 0
@@ -68,7 +70,7 @@ class Recorder(Node):
         return self.sim_time_ns / 1e9
 
     def _subscribe(self, topic: str, type_name: str) -> None:
-        if topic in self._subs:
+        if topic in self._subs or topic in self._exclude:
             return
         try:
             cls = message_class(type_name)
