@@ -9,6 +9,7 @@ observer_node:
     diagnostics_topic: /diagnostics  # diagnostic_msgs/DiagnosticArray
     mode: lockstep  # lockstep: the estimate of each tick t_k once the joint states up to it are in; realtime: a timer publishes once per t_c of ROS time
     t_c: 0.01  # control period [s]: one estimate per period
+    command_time: stamp  # when a command takes effect (plus command_delay_s): stamp (lockstep) or arrival at this node on the joint states' clock (real time on the robot's computer)
     estimator: tick_fit  # T_m estimator: tick_fit (the project's: the kinks at the command switches, joints coupled) or paper (eq. 4 and T_m from kappa1 per period, as the paper derives it)
     lambda0: 2.0  # eq. (4) gain on L^(1/3) (standard 2 or 3)
     lambda1: 1.5  # eq. (4) gain on L^(1/2) (standard 1.5)

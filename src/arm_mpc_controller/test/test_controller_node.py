@@ -259,6 +259,27 @@ def test_nan_inputs_are_rejected_and_counted(ros):
         assert f.ctl.counts["rejected_base"] == 1
         assert f.spin_until(lambda: f.diags and f.last_diag()["rejected_base"] == "1")
         assert f.ctl.halt == 0 and f.ctl.counts["halted_ticks"] == 1
+        from arm_mpc_controller.controller_node import STATUS_HALT_BAD_INPUT
+
+        assert f.ctl._status_counts.get(STATUS_HALT_BAD_INPUT) == 1  # the bad tick's status, then back to running
+        assert f.ctl.status in (STATUS_OK, STATUS_SATURATED, STATUS_DECELERATE_FOR_JOINT_LIMIT)
+    finally:
+        f.close()
+
+
+def test_realtime_without_base_motion_halts_with_its_status(ros):
+    from arm_mpc_controller.controller_node import STATUS_HALT_NO_BASE
+
+    f = Clocked(ros, "dls_node")
+    try:
+        for ms in range(0, 200):
+            f.joint_state(ms * 1_000_000)
+            f.clock(ms * 1_000_000)
+            for _ in range(3):
+                f.ex.spin_once(timeout_sec=0)
+        f.spin_for(0.05)
+        assert len(f.commands) >= 10 and np.all(np.array([c.velocity for c in f.commands]) == 0.0)
+        assert f.ctl.halt == 1 and f.ctl.status == STATUS_HALT_NO_BASE
     finally:
         f.close()
 

@@ -391,6 +391,24 @@ def _stopped(node_name: str, stop: list, when: str) -> int:
     return 0
 
 
+def spin_until(nodes, until: Callable[[], bool], timeout: float = 20.0) -> bool:
+    """Spin these nodes (in this process) until ``until()`` holds or ``timeout`` wall seconds pass; its last value.
+    For tests and scripts that drive nodes in-process."""
+    import time
+
+    ex = make_executor()
+    for n in nodes:
+        ex.add_node(n)
+    t0 = time.monotonic()
+    try:
+        while not until() and time.monotonic() - t0 < timeout:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        for n in nodes:
+            ex.remove_node(n)
+    return until()
+
+
 def make_executor():
     """The EventsExecutor (about 4x cheaper per callback than SingleThreadedExecutor in these wheels)."""
     try:

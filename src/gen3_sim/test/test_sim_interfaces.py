@@ -1,6 +1,5 @@
 """sim_node's command interfaces in-process: a minimal controller answers each tick with the JointState command
 (the lockstep token) and the interface's message; forward_velocity, twist, joint_trajectory, bad messages."""
-import time
 
 import numpy as np
 import pytest
@@ -62,17 +61,7 @@ class Controller:
 
 
 def spin(nodes, until, timeout=30.0):
-    ex = nu.make_executor()
-    for n in nodes:
-        ex.add_node(n)
-    t0 = time.monotonic()
-    try:
-        while not until() and time.monotonic() - t0 < timeout:
-            ex.spin_once(timeout_sec=0.05)
-    finally:
-        for n in nodes:
-            ex.remove_node(n)
-    return until()
+    return nu.spin_until(nodes, until, timeout)
 
 
 def run(interface, answer, seconds, setup=None, **overrides):

@@ -53,17 +53,7 @@ class Dummy:
 
 
 def spin(nodes, until, timeout=20.0):
-    ex = nu.make_executor()
-    for n in nodes:
-        ex.add_node(n)
-    t0 = time.monotonic()
-    try:
-        while not until() and time.monotonic() - t0 < timeout:
-            ex.spin_once(timeout_sec=0.05)
-    finally:
-        for n in nodes:
-            ex.remove_node(n)
-    return until()
+    return nu.spin_until(nodes, until, timeout)
 
 
 def run_lockstep(overrides, seconds=0.3, velocity=lambda k: [0.1 * math.sin(0.1 * k)] + [0.05] * 6):

@@ -283,3 +283,55 @@ def test_off_grid_jittered_joint_states_are_paired_and_T_m_is_found(rate_hz, mod
         obs.destroy_node()
         peer.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_by_arrival_the_command_acts_when_it_reached_the_robots_computer():
+    """Real time on a busy computer: the commands come 3-8 ms after their stamps, and the drive acts on each when
+    it arrives. Paired by arrival (on the joint states' clock) the observer still finds T_m within 20 %."""
+    import numpy as np
+    from rosgraph_msgs.msg import Clock
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    obs = ObserverNode(context=ctx, parameter_overrides=[Parameter("mode", value="realtime"),
+                                                         Parameter("command_time", value="arrival"),
+                                                         Parameter("use_sim_time", value=True)])
+    peer = rclpy.create_node("observer_arrival_peer", context=ctx)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(obs)
+    ex.add_node(peer)
+    try:
+        pubs = {"js": peer.create_publisher(JointState, "/joint_states", reliable_qos()),
+                "cmd": peer.create_publisher(JointState, "/arm/joint_velocity_command", reliable_qos()),
+                "clock": peer.create_publisher(Clock, "/clock", reliable_qos())}
+        end = time.monotonic() + 10
+        while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs.values()):
+            ex.spin_once(timeout_sec=0.02)
+        commands, samples = lag_data(1000, seed=7)  # each command acts from its tick: when it arrives
+        rng = np.random.default_rng(7)
+        ev = [(ns, "js", _js(ns, q, v)) for ns, q, v in samples]
+        ev += [(ns + 1, "cmd", _js(max(ns - int(rng.integers(3, 9)) * MS, 0), [0.0] * 7, u)) for ns, u in commands]
+        ev += [(ns + 2, "clock", Clock(clock=ns_to_stamp(ns))) for ns in range(0, samples[-1][0], 10 * MS)]
+        ev.sort(key=lambda e: e[0])
+        _feed(ex, obs, pubs, ev)
+        T = np.array(obs.obs.T_m)
+        err = np.abs(T / np.array(T_TRUE) - 1.0)
+        assert np.all(err <= 0.20), (T, err)
+        assert obs.count["stale_commands"] == 0
+    finally:
+        ex.shutdown()
+        obs.destroy_node()
+        peer.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_arrival_pairing_needs_real_time():
+    from gen3_sim.node_utils import ParameterError
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        with pytest.raises(ParameterError, match="command_time"):
+            ObserverNode(context=ctx, parameter_overrides=[Parameter("command_time", value="arrival")])
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -93,6 +93,11 @@ PARAMS = {
                   "in (deterministic); realtime: a timer publishes once per t_c of ROS time, whatever the stamps",
                   _one_of(("lockstep", "realtime"))),
     "t_c": Param(_D.t_c, "control period [s]: one estimate per period", positive),
+    "command_time": Param("stamp", "when a command takes effect (plus command_delay_s): stamp, its header stamp "
+                          "(lockstep: the drive acts on it then); arrival, when it reached this node, on the joint "
+                          "states' clock (real time, with the observer on the robot's computer: the driver gets it "
+                          "at the same moment, so the computer's own scheduling latency is measured, not assumed)",
+                          _one_of(("stamp", "arrival"))),
     "estimator": Param(_D.estimator, "T_m estimator: tick_fit (the project's: the kinks at the command switches, "
                        "joints coupled) or paper (eq. 4 and T_m from kappa1 per period, as the paper derives it)",
                        _one_of(ESTIMATORS)),
@@ -162,6 +167,11 @@ def _make_class():
                 raise ParameterError(f"node '{NODE_NAME}': {e}") from None
             self.tc_ns = int(round(c["t_c"] * 1e9))
             self.lockstep = c["mode"] == "lockstep"
+            self.by_arrival = c["command_time"] == "arrival"
+            if self.by_arrival and self.lockstep:
+                from gen3_sim.node_utils import ParameterError
+                raise ParameterError(f"node '{NODE_NAME}': parameter 'command_time' is 'arrival'; it needs mode "
+                                     "'realtime' (lockstep pairs by stamp, deterministically)")
             self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
             self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
             self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
@@ -238,6 +248,9 @@ def _make_class():
                 if v is None:
                     return
                 ns = stamp_to_ns(msg.header.stamp)
+                if self.by_arrival and self.last_js_ns is not None:
+                    # It reached this computer after the newest joint state: it acts after that sample.
+                    ns = max(ns, self.last_js_ns + 1)
                 self.count["commands"] += 1
                 self.commands[ns] = v
                 if self.newest_cmd_ns is None or ns > self.newest_cmd_ns:
@@ -311,7 +324,8 @@ def _make_class():
         def _feed_realtime(self, ns, now_ns) -> bool:
             """Real time: hand the estimator every command stamped before ns once they are all in (a command at
             or after ns has come) or the wait timed out on ROS time (the last one is held: stale)."""
-            complete = self.newest_cmd_ns is not None and self.newest_cmd_ns >= ns
+            # By arrival, every command placed before ns came before the sample at ns did: nothing to wait for.
+            complete = self.by_arrival or (self.newest_cmd_ns is not None and self.newest_cmd_ns >= ns)
             now = now_ns if now_ns is not None else self.last_js_ns
             if not complete and now - ns < self.timeout_ns and len(self.buffer) <= self.cfg["max_buffer"]:
                 return False
