@@ -12,7 +12,9 @@ Lockstep: tick k (stamp t_k, a multiple of t_c) is computed once the node holds
 Only base samples stamped <= t_k are given to the law. Ticks are computed in stamp order, so the result does not
 depend on the order in which messages of different topics arrive. Nothing blocks: every callback stores its
 message and calls _try_compute(); a wall-clock timer re-tries (for the timeouts) and runs the watchdog.
-Real time: each joint state that starts a new control period is computed at once with the latest inputs.
+Real time: a timer at t_c on ROS time computes from the newest joint state, base samples and T_m, and stamps
+the command with that time (docs/interfaces.md §Real time). Every halt decelerates the arm to rest within the
+acceleration limits; ~/status carries the status code of each tick (§Status).
 """
 from __future__ import annotations
 
@@ -374,7 +376,6 @@ class ControllerNode(Node):
         self._base_ahead = None                       # (tick, Controller.prepare_base's result) made before its joint state
         self._waits_only_for_T_m = False
         self._last_tick_ns = -1                     # newest answered tick
-        self._last_tick_index = -1                  # realtime: control period of the newest answered tick
         self._newest_js_ns = -1
         self._js_wall = None
         self._tm: dict[int, np.ndarray | None] = {}  # T_m by stamp (None = a rejected message)
@@ -389,7 +390,6 @@ class ControllerNode(Node):
         # Lockstep waits for the acceleration only when the law's predictor uses it (IK/DLS always get 'cv').
         self._needs_accel = self.controller.predictor.name == "ca"
         self._base_fed_ns = -1
-        self._base_wall = None
         self._wait_k = None
         self._wait_since = 0.0
         self._last_msgs = None                      # the messages answering the newest tick (for resends)
@@ -405,7 +405,7 @@ class ControllerNode(Node):
         self.counts = {k: 0 for k in (
             "ticks", "halted_ticks", "rejected_joint_states", "rejected_base", "rejected_accel", "rejected_T_m",
             "future_base_held", "base_wait_timeouts", "T_m_wait_timeouts", "T_m_stale_ticks", "resent_commands",
-            "late_joint_states", "skipped_ticks", "fallbacks", "saturated_ticks", "overruns",
+            "late_joint_states", "fallbacks", "saturated_ticks", "overruns",
             "parameter_updates", "parameter_rejections")}
         self._solve_ms = []
         self._solve_hist = DurationHistogram()
@@ -659,16 +659,7 @@ class ControllerNode(Node):
         self._tick_wall = t0
         js_ns, q, qd = self._js_latest
         self._feed_base(now)
-        halt = HALT_NONE
-        if q is None:
-            halt = HALT_BAD_JOINT_STATE
-        elif now - js_ns > self._js_timeout_ns:
-            halt = HALT_JOINT_STATE_STALE
-        elif self.controller.needs_base:
-            if self._base_fed_ns < 0:
-                halt = HALT_NO_BASE
-            elif now - self._base_fed_ns > self._base_timeout_ns:
-                halt = HALT_BASE_STALE
+        halt = self._halt_reason(now, q is not None, now - js_ns)
         self.counts["ticks"] += 1
         self._last_tick_ns = now
         if halt != HALT_NONE:
@@ -791,7 +782,6 @@ class ControllerNode(Node):
             v, w = d.get("twist", (None, None))
             if self.controller.add_base_sample(s * 1e-9, p, q, v, w, d.get("accel")):
                 self._base_fed_ns = s
-                self._base_wall = self._wall()
         self.counts["future_base_held"] = sum(1 for x in self._base if x > k)
 
     def _tm_stamp(self, k: int) -> int:
@@ -817,21 +807,9 @@ class ControllerNode(Node):
         self._feed_base(k)
         tm = self._pick_T_m(k)
         self._wait_k = None
-        halt = HALT_NONE
-        if js is None:
-            halt = HALT_BAD_JOINT_STATE
-        elif self._newest_js_ns - k > self._js_timeout_ns:
-            halt = HALT_JOINT_STATE_STALE
-        elif self.controller.needs_base:
-            if self._base_fed_ns < 0:
-                halt = HALT_NO_BASE
-            elif k - self._base_fed_ns > self._base_timeout_ns:
-                halt = HALT_BASE_STALE
-            elif not self.lockstep and self._wall() - self._base_wall > self.p["base_timeout_s"]:
-                halt = HALT_BASE_STALE
+        halt = self._halt_reason(k, js is not None, self._newest_js_ns - k)
         self.counts["ticks"] += 1
         self._last_tick_ns = k
-        self._last_tick_index = k // self.t_c_ns
         if halt != HALT_NONE:
             self._halt_publish(k, halt)
             return
@@ -845,6 +823,19 @@ class ControllerNode(Node):
             self._halt_publish(k, HALT_BAD_JOINT_STATE)
             return
         self._finish_tick(k, out)
+
+    def _halt_reason(self, t_ns: int, good_joint_state: bool, joint_state_age_ns: int) -> int:
+        """Why tick t must bring the arm to rest (HALT_NONE: it need not); ages in the tick's own time."""
+        if not good_joint_state:
+            return HALT_BAD_JOINT_STATE
+        if joint_state_age_ns > self._js_timeout_ns:
+            return HALT_JOINT_STATE_STALE
+        if self.controller.needs_base:
+            if self._base_fed_ns < 0:
+                return HALT_NO_BASE
+            if t_ns - self._base_fed_ns > self._base_timeout_ns:
+                return HALT_BASE_STALE
+        return HALT_NONE
 
     def _finish_tick(self, k: int, out):
         """Book-keeping and publishing of a computed tick (both modes)."""
