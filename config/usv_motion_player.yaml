@@ -131,6 +131,8 @@ usv_state_estimator:
     min_subscribers: 0
     # lockstep: wall seconds an IMU sample waits for the GNSS epoch that covers it before the GNSS is declared absent (until it is heard again)
     lockstep_input_timeout_s: 5.0
+    # lockstep: the same wait within this many wall seconds of the first IMU sample (while the graph starts on a busy machine the sim may take seconds to reach the next GNSS epoch; going on without it then would change the run)
+    lockstep_startup_timeout_s: 60.0
     # period of /diagnostics [s] (wall)
     diagnostics_period_s: 1.0
     # minimum wall seconds between two warnings of the same kind

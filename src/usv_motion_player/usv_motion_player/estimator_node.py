@@ -104,6 +104,10 @@ PARAMS = {
     "lockstep_input_timeout_s": Param(5.0, "lockstep: wall seconds an IMU sample waits for the GNSS epoch that "
                                       "covers it before the GNSS is declared absent (until it is heard again)",
                                       positive),
+    "lockstep_startup_timeout_s": Param(60.0, "lockstep: the same wait within this many wall seconds of the first "
+                                        "IMU sample (while the graph starts on a busy machine the sim may take "
+                                        "seconds to reach the next GNSS epoch; going on without it then would "
+                                        "change the run)", positive),
     "diagnostics_period_s": Param(1.0, "period of /diagnostics [s] (wall)", positive),
     "log_throttle_s": Param(5.0, "minimum wall seconds between two warnings of the same kind", positive),
 }
@@ -131,6 +135,7 @@ class EstimatorNode(Node):
         self.gnss_buf: deque = deque()   # (stamp_ns, position | None, sigma)
         self.gnss_max_ns = -1
         self.gnss_absent = False
+        self._first_imu_wall = None  # wall time of the first IMU sample: the start-up wait runs from it
         self.imu_last_ns = -1
         self.gnss_last_ns = -1
         self._wait_since = None
@@ -172,6 +177,8 @@ class EstimatorNode(Node):
     def _on_imu(self, msg):
         ns = stamp_to_ns(msg.header.stamp)
         self.c["imu_received"] += 1
+        if self._first_imu_wall is None:
+            self._first_imu_wall = time.monotonic()
         w, a = msg.angular_velocity, msg.linear_acceleration
         gyro, acc = (w.x, w.y, w.z), (a.x, a.y, a.z)
         if not all(map(math.isfinite, gyro + acc)):
@@ -240,12 +247,14 @@ class EstimatorNode(Node):
                 now = time.monotonic()
                 if self._wait_since is None:
                     self._wait_since = now
-                if now - self._wait_since < self.p["lockstep_input_timeout_s"]:
+                starting = now - self._first_imu_wall < self.p["lockstep_startup_timeout_s"]
+                limit = self.p["lockstep_startup_timeout_s" if starting else "lockstep_input_timeout_s"]
+                if now - self._wait_since < limit:
                     return
                 self.gnss_absent = True
                 self.c["gnss_timeouts"] += 1
                 self._warn("gto", f"no {self.p['gnss_topic']} epoch covering {r * 1e-9:.3f} s after "
-                           f"{self.p['lockstep_input_timeout_s']} s: going on without GNSS until one comes")
+                           f"{limit} s: going on without GNSS until one comes")
             self._wait_since = None
             while self.gnss_buf and self.gnss_buf[0][0] <= r:
                 s, pos, sigma = self.gnss_buf.popleft()
