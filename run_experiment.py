@@ -240,6 +240,7 @@ def run_overrides(run: Run) -> dict:
         run.controller_node: {"ros__parameters": controller},
     }
     if world.estimator:
+        out[run.controller_node]["ros__parameters"]["base_transient_local"] = True  # the estimator offers it so
         # the controller and the recorder listen to the estimate before the first one goes out
         out[NODES["estimator"][2]] = {"ros__parameters": {**w.get(NODES["estimator"][2], {}), "mode": run.mode,
                                                           "min_subscribers": 2}}

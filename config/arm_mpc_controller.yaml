@@ -119,6 +119,7 @@ mpc_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    base_transient_local: false  # Subscribe to the base topics transient local (true for usv_state_estimator, which offers its estimate so: its first estimates are not lost to a reader that matched late; a volatile publisher, as the player's relay, then does not match)
     time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"
@@ -275,6 +276,7 @@ ik_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    base_transient_local: false  # Subscribe to the base topics transient local (true for usv_state_estimator, which offers its estimate so: its first estimates are not lost to a reader that matched late; a volatile publisher, as the player's relay, then does not match)
     time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"
@@ -431,6 +433,7 @@ dls_node:
     usv_accel_topic: "/usv/accel"
     # Observer T_m in (JointState, position = T_m)
     time_constants_topic: "/uncertainty_observer/time_constants"
+    base_transient_local: false  # Subscribe to the base topics transient local (true for usv_state_estimator, which offers its estimate so: its first estimates are not lost to a reader that matched late; a volatile publisher, as the player's relay, then does not match)
     time_constants_transient_local: false  # Subscribe to time_constants_topic transient local (true for a publisher that offers it so, as the sim's true T_m; a volatile publisher, as the observer, then does not match)
     # Joint velocity command out (JointState)
     command_topic: "/arm/joint_velocity_command"

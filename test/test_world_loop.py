@@ -25,7 +25,7 @@ def test_the_pure_loop_takes_the_node_graphs_parameters(world, seed, tmp_path):
     sim = world_loop.sim_values(w, seed)
     # the run's plumbing (the loop hands the tick's joint state over directly, as /joint_states/control_rate)
     plumbing = {"duration_s", "mode", "base_motion_source", "start_gate_topic", "lockstep_min_subscribers",
-                "joint_states_topic"}
+                "joint_states_topic", "base_transient_local"}
     sim_keys = set(nodes["sim_node"]["ros__parameters"]) - plumbing
     assert {"noise_seed", "plant_seed"} <= sim_keys
     for k in sim_keys:

@@ -204,6 +204,9 @@ PARAMS: dict[str, Param] = {
                              "'ca' predictor uses its linear part)"),
     "time_constants_topic": Param("/uncertainty_observer/time_constants", "Observer T_m in (JointState, "
                                   "position = T_m)"),
+    "base_transient_local": Param(False, "Subscribe to the base topics transient local (true for usv_state_estimator, "
+                                  "which offers its estimate so: its first estimates are not lost to a reader that "
+                                  "matched late; a volatile publisher, as the player's relay, then does not match)"),
     "time_constants_transient_local": Param(False, "Subscribe to time_constants_topic transient local (true for a "
                                             "publisher that offers it so, as the sim's true T_m; a volatile "
                                             "publisher, as the observer, then does not match)"),
@@ -441,9 +444,10 @@ class ControllerNode(Node):
         self._cmd_msg = JointState()
         self._cmd_msg.name = list(self.joint_names)
         self.create_subscription(JointState, v["joint_states_topic"], self._on_joint_state, qos)
-        self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, qos)
-        self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, qos)
-        self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, qos)
+        base_qos = reliable_qos(transient_local=v["base_transient_local"])
+        self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, base_qos)
+        self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, base_qos)
+        self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, base_qos)
         # The sim offers its true T_m transient local (an evaluation topic): mpc_true_tm must get tick 0's even when
         # its subscription matched after it went out, so it subscribes so; the observer's is volatile.
         tm_qos = reliable_qos(transient_local=v["time_constants_transient_local"])

@@ -151,9 +151,13 @@ class EstimatorNode(Node):
             sensor_qos = qos_profile_sensor_data
         else:  # a transient-local reader matches only transient-local writers: the sim's; a bag's need 'reliable'
             sensor_qos = reliable_qos(transient_local=p["sensor_qos"] == "transient_local")
-        self.pub_pose = self.create_publisher(PoseStamped, p["pose_topic"], qos)
-        self.pub_twist = self.create_publisher(TwistStamped, p["twist_topic"], qos)
-        self.pub_accel = self.create_publisher(AccelStamped, p["accel_topic"], qos)
+        # The estimate is offered transient local: a controller whose reader matches a moment after the first
+        # estimates went out (a writer's and a reader's side of a match complete apart) still gets them, instead
+        # of waiting out its start-up timeout. Volatile readers match too.
+        out_qos = reliable_qos(transient_local=True)
+        self.pub_pose = self.create_publisher(PoseStamped, p["pose_topic"], out_qos)
+        self.pub_twist = self.create_publisher(TwistStamped, p["twist_topic"], out_qos)
+        self.pub_accel = self.create_publisher(AccelStamped, p["accel_topic"], out_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
         self.msgs = (PoseStamped(), TwistStamped(), AccelStamped())
         self.msgs[0].header.frame_id = p["world_frame"]
