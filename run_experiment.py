@@ -214,7 +214,7 @@ def run_overrides(run: Run) -> dict:
         # One clock for the graph: the sim's wall-paced /clock. The controller's and the observer's timers run on
         # it, as they would on the system clock of a robot's computer.
         controller["use_sim_time"] = observer["use_sim_time"] = True
-        observer["command_time"] = "arrival"  # the observer runs beside the drive: it sees commands when it does
+        observer.setdefault("command_time", "arrival")  # it runs beside the drive: it sees commands when it does
     control_rate_topic = sim_control_joint_states_topic()
     if control_rate_topic:
         controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
