@@ -23,14 +23,12 @@ from __future__ import annotations
 
 import numpy as np
 
-
-INTERFACES = ("joint_velocity", "forward_velocity", "twist", "joint_trajectory")
+# The interfaces and the tool frame are the robot's side's (gen3_sim), which this module must agree with.
+from gen3_sim.command_interfaces import INTERFACES, TOOL_FRAME, tool_twist_from_base  # noqa: F401
 
 
 def tool_twist(plan) -> np.ndarray:
     """[v; w] of the tool frame in tool axes (m/s, rad/s) that the plan's first command asks for."""
-    from gen3_sim.command_interfaces import tool_twist_from_base
-
     return tool_twist_from_base(plan.R0, plan.J @ plan.u[0])
 
 

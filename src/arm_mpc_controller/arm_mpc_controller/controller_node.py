@@ -30,7 +30,7 @@ from gen3_sim.model import ACCELERATION_LIMITS, Q_HOME
 from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, check_update, declare, diagnostic_array, each,
                                  non_negative, ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
 
-from .command_interfaces import INTERFACES
+from .command_interfaces import INTERFACES, TOOL_FRAME
 from .controllers import KINDS, Controller, ControllerConfig
 from .mpc import _GEN3_U_MAX, MPCParams
 from .predictor import PredictorParams
@@ -224,7 +224,7 @@ PARAMS: dict[str, Param] = {
                                      "/<name>/commands (forward_velocity: empty = forward_velocity_controller; "
                                      "joint_velocity: also published there if set)"),
     "twist_command_topic": Param("/twist_controller/commands", "TwistStamped out (command_interface twist)"),
-    "tool_frame": Param("end_effector_link", "The tool frame the twist is expressed in (its frame_id)"),
+    "tool_frame": Param(TOOL_FRAME, "The tool frame the twist is expressed in (its frame_id)"),
     "trajectory_command_topic": Param("/joint_trajectory_controller/joint_trajectory",
                                       "JointTrajectory out (command_interface joint_trajectory)"),
     "status_topic": Param("~/status", "Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)"),
