@@ -433,11 +433,14 @@ class Controller:
         return Plan(t + self.delay, q, np.asarray(qd, dtype=float), R0, J, seq, self.T_m_nominal)
 
     def singularity_scale(self, q: np.ndarray, J: np.ndarray, u: np.ndarray) -> tuple[float, float]:
-        """(factor on the command, condition number of J): 1 unless J's condition number is above the lower
-        threshold and the command moves towards the singularity; then linear down to 0 at the hard stop."""
+        """(factor on the command, condition number of J, NaN while the deceleration is off): 1 unless J's
+        condition number is above the lower threshold and the command moves towards the singularity; then linear
+        down to 0 at the hard stop."""
+        if self._lo_sing <= 0:
+            return 1.0, math.nan  # off: no decomposition on every tick
         sv = np.linalg.svd(J, compute_uv=False)
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-        if self._lo_sing <= 0 or cond <= self._lo_sing:
+        if cond <= self._lo_sing:
             return 1.0, cond
         sv_next = np.linalg.svd(self.model.jacobian(q + u * self.t_c), compute_uv=False)
         cond_next = float(sv_next[0] / sv_next[-1]) if sv_next[-1] > 0 else math.inf

@@ -272,3 +272,25 @@ def test_mpc_command_bounds_hold_and_stay_feasible():
                      u_bounds=(lo2, hi2))
     assert back.status in ("solved", "solved_inaccurate")
     assert back.u[j] == pytest.approx(0.5 - mpc.du_max[j], abs=1e-3)
+
+
+def test_singularity_deceleration_scales_a_command_towards_the_singularity_only():
+    from arm_mpc_controller.controller_node import config_from_params, spec_for
+
+    v = {k: p.default for k, p in spec_for("dls_node").items()}
+    v.update(singularity_lower_threshold=17.0, singularity_hard_stop_threshold=30.0)
+    on = Controller(config_from_params(v))
+    off = Controller(config_from_params({**v, "singularity_lower_threshold": 0.0,
+                                         "singularity_hard_stop_threshold": 0.0}))
+    q = np.array(Q_HOME, dtype=float)
+    q[5] = 0.3  # the wrist nearly straight: joints 5 and 7 almost aligned
+    J = on.model.jacobian(q)
+    sv = np.linalg.svd(J, compute_uv=False)
+    cond = sv[0] / sv[-1]
+    assert 17.0 < cond < 30.0
+    u = np.zeros(7)
+    u[5] = -0.5  # straightening the wrist further: towards the singularity
+    scale, c = on.singularity_scale(q, J, u)
+    assert c == pytest.approx(cond) and scale == pytest.approx((30.0 - cond) / 13.0)
+    assert on.singularity_scale(q, J, -u)[0] == 1.0   # away from it: not slowed
+    assert off.singularity_scale(q, J, u)[0] == 1.0   # off by default
