@@ -100,11 +100,13 @@ mpc_node:
     # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
     posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
-    ik_gain_pos: 50.0
+    ik_gain_pos: 160.0
     # Jacobian-transpose IK gain on the rotation error
-    ik_gain_rot: 7.5
+    ik_gain_rot: 60.0
+    # Jacobian-transpose IK: also bound each command's change by a_max·t_c, as the MPC's Δu; false: the pape...
+    ik_rate_limited: false
     # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
-    dls_gain: 5.0
+    dls_gain: 15.0
     # DLS damping λ [m]
     dls_damping: 0.02
     # DLS: λ grows as the manipulability falls below this (0 = fixed λ)
@@ -257,11 +259,13 @@ ik_node:
     # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
     posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
-    ik_gain_pos: 50.0
+    ik_gain_pos: 160.0
     # Jacobian-transpose IK gain on the rotation error
-    ik_gain_rot: 7.5
+    ik_gain_rot: 60.0
+    # Jacobian-transpose IK: also bound each command's change by a_max·t_c, as the MPC's Δu; false: the pape...
+    ik_rate_limited: false
     # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
-    dls_gain: 5.0
+    dls_gain: 15.0
     # DLS damping λ [m]
     dls_damping: 0.02
     # DLS: λ grows as the manipulability falls below this (0 = fixed λ)
@@ -414,11 +418,13 @@ dls_node:
     # Gain of that null-space posture task [1/s]; 0 = none (the redundancy then drifts over the cyclic ...
     posture_gain: 1.0
     # Jacobian-transpose IK gain on the position error (u = Jᵀ K e)
-    ik_gain_pos: 50.0
+    ik_gain_pos: 160.0
     # Jacobian-transpose IK gain on the rotation error
-    ik_gain_rot: 7.5
+    ik_gain_rot: 60.0
+    # Jacobian-transpose IK: also bound each command's change by a_max·t_c, as the MPC's Δu; false: the pape...
+    ik_rate_limited: false
     # DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))
-    dls_gain: 5.0
+    dls_gain: 15.0
     # DLS damping λ [m]
     dls_damping: 0.02
     # DLS: λ grows as the manipulability falls below this (0 = fixed λ)

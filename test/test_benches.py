@@ -66,12 +66,19 @@ def test_delay_compensation_bench_runs_each_law_both_ways():
     assert all(r["law"] == "dls" and r["delay_s"] == 0.02 and r["pos_cm"] > 0 for r in rows)
 
 
-def test_ik_gain_bench_scores_each_scale_and_seed(tmp_path):
-    r = run_bench("ik_gain.py", "--seeds", "1", "--scales", "1.0,0.5", "--duration", "1.5", "--warmup", "0.5",
-                  "--out", str(tmp_path))
-    assert set(r["scales"]) == {"1.0", "0.5"} and r["gains_at_scale_1"]["ik_gain_pos"] > 0
-    for row in r["scales"].values():
-        assert row["worst"] == "seed1" and row["seed1"]["pos_cm"] > 0
+def test_ik_gain_bench_searches_both_ways_and_names_the_best_point_and_the_edge(tmp_path):
+    r = run_bench("ik_gain.py", "--seeds", "1", "--pos-scales", "0.5,1", "--rot-scales", "1", "--duration", "1.5",
+                  "--warmup", "0.5", "--worlds", "ideal", "--scenarios", "open_sea", "--out", str(tmp_path))
+    assert r["law"] == "ik" and not r["rate_limited"]
+    pts = r["worlds"]["ideal"]["points"]
+    assert [p["gains"]["ik_gain_rot"] for p in pts] == [pts[0]["gains"]["ik_gain_rot"]] * 2
+    assert pts[1]["gains"]["ik_gain_pos"] == 2 * pts[0]["gains"]["ik_gain_pos"]
+    assert all(p["scenarios"]["open_sea"]["seeds"]["seed1"]["pos_cm"] > 0 for p in pts)
+    assert min(p["score"] for p in pts) >= 1.0 - 1e-12  # each error divided by the lowest over the grid
+    assert r["worlds"]["ideal"]["best"] in [p["gains"] for p in pts]
+    d = run_bench("ik_gain.py", "--law", "dls", "--seeds", "1", "--scales", "1", "--duration", "1.5", "--warmup",
+                  "0.5", "--worlds", "ideal", "--scenarios", "inner_bay", "--out", str(tmp_path))
+    assert list(d["worlds"]["ideal"]["best"]) == ["dls_gain"]
 
 
 def test_ik_gain_bench_refuses_an_unwritable_out_in_one_line():

@@ -77,9 +77,10 @@ nodes:
     predictor: cv                       # on the estimate, constant velocity scored best (the AR: ideal world)
   ik_node:
     command_delay_s: 0.002
+    ik_gain_pos: 100.0                  # bench/ik_gain.py's choice in this world (edge: 160 / 60 and 250 / 30)
+    ik_gain_rot: 30.0
   dls_node:
-    command_delay_s: 0.002
-    dls_gain: 15.0                      # the baseline re-tuned for this world too
+    command_delay_s: 0.002              # dls_gain: the default 15 is this world's choice too (edge: 30)
   observer_node:
     # The command latency a user measures on the arm (a step test) or takes from the path's description: the
     # observer places each command switch there and refines it online within +-4 ms (jitter, the 1 ms cycle).

@@ -3,27 +3,24 @@
 Both take the 6x7 Jacobian of end_effector_link in base_link and the pose error
 e = [p_ref - p, log(R_ref R_0ᵀ)] in base_link axes (:func:`pose_error`), and return joint velocities u (7,).
 
-* :class:`JacobianTransposeIK` -- the paper's baseline: u = Jᵀ K e, no feed-forward, saturated.
+* :class:`JacobianTransposeIK` -- the paper's baseline: u = Jᵀ K e, no feed-forward, saturated at the joint
+  velocity limits (which the arm enforces anyway) and nothing else: the paper bounds "the augment of each step"
+  for its MPC only. ``du_max`` gives it that bound too (parameter ik_rate_limited), to show what it does.
 * :class:`DampedLeastSquaresIK` -- the strong baseline, resolved-rate control as MoveIt Servo does it:
-  u = Jᵀ(JJᵀ + λ²I)⁻¹(ẋ_ref + K e), saturated and rate-limited.
+  u = Jᵀ(JJᵀ + λ²I)⁻¹(ẋ_ref + K e), saturated and rate-limited (Servo limits accelerations too).
 
 Saturation scales the whole vector down by its worst joint (u ← u / max_i(|u_i| / u_max_i) when that exceeds 1)
 instead of clipping joint by joint: clipping changes the direction of the end-effector motion (the arm would
 move off the line to its target), scaling only slows it down.
 
-Gains, and how they were found (kinematic plant: joints as 50 ms first-order lags at 1 kHz, control at
-100 Hz; the 0.5 m circle seen from a base heaving 0.15 m and rolling/pitching 4°/3°, and a 5 cm + 3° step;
-``.venv/bin/python bench/mpc_step.py --tune-baselines`` prints the sweep, with and without the rate limit
-du_max = acceleration limit x t_c). The error on the circle falls as the gain rises until the loop rings:
-  JT  without a rate limit: (80, 20) 1.7 cm / 0.8°, (160, 40) 0.9 cm / 0.4°, (320, 80) rings.
-      WITH the rate limit the high gains break down into a limit cycle: (80, 20) 7.4 cm / 12.6°, and (80, 10)
-      tracks the circle but does not settle after the step. The rotational directions are the fast ones
-      (JJᵀ's eigenvalues there are ~3, against ~0.1 for translation), so K_rot is what must stay low.
-      Default (K_pos, K_rot) = (50, 7.5): 2.6 cm / 1.9°, no overshoot, the same with or without the rate
-      limit, and a factor of about 1.6 below the first gain that fails. For scale, the MPC on the same plant
-      and reference: 0.02 cm.
-  DLS K = 5/s: 0.23 cm / 0.09°, no overshoot; K = 10/s overshoots a step by 22 % (the rate limit turns a
-      fast loop into a bang-bang one). Default K = 5/s.
+Gains: from a two-sided search, ``.venv/bin/python bench/ik_gain.py --law ik|dls`` (the pure closed loop with the
+nodes' parameters, both sea states, three seeds, each world; docs/comparison.md has its tables and the stability
+edge). The defaults below are the ideal world's choice; config/worlds/realistic.yaml sets that world's.
+  JT (K_pos, K_rot): (160, 60) in the ideal world, edge at (250, 60) and (160, 120); (100, 30) in the realistic
+      world, edge at (160, 60) and (250, 30). The rotational directions are the fast ones (JJᵀ's eigenvalues there
+      are ~3, against ~0.1 for translation), so K_rot is the one that meets the edge first. With the MPC's Δu
+      limit the high gains fall into a limit cycle (the search with --rate-limited).
+  DLS K [1/s]: 15 in both worlds, edge at 30 in the realistic one.
 """
 from __future__ import annotations
 
@@ -32,9 +29,9 @@ import numpy as np
 from .reference import so3_log
 
 # Defaults from the procedure in the module docstring.
-JT_GAIN_POS = 50.0  # [1/(s m^2)]: Jᵀ's position rows are in m, so u = Jᵀ K e is in rad/s
-JT_GAIN_ROT = 7.5  # [1/(s rad)] on the rotation-vector error
-DLS_GAIN = 5.0  # [1/s]: first-order error dynamics ė = -K e when nothing saturates
+JT_GAIN_POS = 160.0  # [1/(s m^2)]: Jᵀ's position rows are in m, so u = Jᵀ K e is in rad/s
+JT_GAIN_ROT = 60.0  # [1/(s rad)] on the rotation-vector error
+DLS_GAIN = 15.0  # [1/s]: first-order error dynamics ė = -K e when nothing saturates
 DLS_DAMPING = 0.02  # λ [m]: keeps (JJᵀ + λ²I) well conditioned near singularities
 
 
@@ -130,7 +127,7 @@ class JacobianTransposeIK(_Baseline):
     """The paper's IK baseline: u = Jᵀ diag(K_pos, K_pos, K_pos, K_rot, K_rot, K_rot) e, saturated.
 
     No reference feed-forward (``xdot_ref`` is accepted and ignored, as in the paper). ``du_max`` is optional
-    (None: no rate limit, the paper's baseline; give it for a like-for-like comparison with the MPC).
+    (None: no rate limit, the paper's baseline; given: the MPC's Δu bound as well).
     """
 
     def __init__(self, gain_pos: float = JT_GAIN_POS, gain_rot: float = JT_GAIN_ROT,

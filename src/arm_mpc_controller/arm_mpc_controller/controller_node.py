@@ -30,6 +30,7 @@ from gen3_sim.model import ACCELERATION_LIMITS, Q_HOME
 from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, check_update, declare, diagnostic_array, each,
                                  non_negative, ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
 
+from .baselines import DLS_DAMPING, DLS_GAIN, JT_GAIN_POS, JT_GAIN_ROT
 from .command_interfaces import INTERFACES, TOOL_FRAME
 from .controllers import KINDS, Controller, ControllerConfig
 from .mpc import _GEN3_U_MAX, MPCParams
@@ -187,13 +188,16 @@ PARAMS: dict[str, Param] = {
                        "(joint_1 turns with the circle when the yaw follows it) [rad]", _list_finite(7)),
     "posture_gain": Param(1.0, "Gain of that null-space posture task [1/s]; 0 = none (the redundancy then "
                           "drifts over the cyclic path)", non_negative, range=(0.0, 100.0), dynamic=True),
-    "ik_gain_pos": Param(50.0, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative,
+    "ik_gain_pos": Param(JT_GAIN_POS, "Jacobian-transpose IK gain on the position error (u = Jᵀ K e)", non_negative,
                          range=(0.0, 10000.0), dynamic=True),
-    "ik_gain_rot": Param(7.5, "Jacobian-transpose IK gain on the rotation error", non_negative,
+    "ik_gain_rot": Param(JT_GAIN_ROT, "Jacobian-transpose IK gain on the rotation error", non_negative,
                          range=(0.0, 10000.0), dynamic=True),
-    "dls_gain": Param(5.0, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative,
+    "ik_rate_limited": Param(False, "Jacobian-transpose IK: also bound each command's change by a_max·t_c, as the "
+                             "MPC's Δu; false: the paper's baseline, saturated at the velocity limits only", None,
+                             dynamic=True),
+    "dls_gain": Param(DLS_GAIN, "DLS gain K on the pose error [1/s] (u = Jᵀ(JJᵀ+λ²I)⁻¹(ẋ_ref + K e))", non_negative,
                       range=(0.0, 1000.0), dynamic=True),
-    "dls_damping": Param(0.02, "DLS damping λ [m]", non_negative, range=(0.0, 1.0), dynamic=True),
+    "dls_damping": Param(DLS_DAMPING, "DLS damping λ [m]", non_negative, range=(0.0, 1.0), dynamic=True),
     "dls_manipulability_threshold": Param(0.0, "DLS: λ grows as the manipulability falls below this (0 = fixed λ)",
                                           non_negative, range=(0.0, 1.0), dynamic=True),
     # -- topics ---------------------------------------------------------------------------------
@@ -254,12 +258,26 @@ PARAMS: dict[str, Param] = {
 DEFAULT_CONTROLLER = {"mpc_node": "mpc", "ik_node": "ik", "dls_node": "dls"}
 
 
+def node_for(kind: str) -> str:
+    """The executable (and node name) that runs a controller kind: ik_node, dls_node, else mpc_node."""
+    return {c: n for n, c in DEFAULT_CONTROLLER.items()}.get(kind, "mpc_node")
+
+
 def spec_for(node_name: str) -> dict[str, Param]:
     import dataclasses
 
     spec = dict(PARAMS)
     spec["controller"] = dataclasses.replace(spec["controller"], default=DEFAULT_CONTROLLER.get(node_name, "mpc"))
     return spec
+
+
+def reference_from_params(v: dict) -> ReferenceParams:
+    """The task (the reference's circle, period, yaw and what is compensated) from parameter values: what the
+    controller tracks and what the evaluation scores every run against."""
+    return ReferenceParams(center_world=tuple(v["reference_center_world"]), radius=v["reference_radius"],
+                           period=v["reference_period"], start_angle=v["reference_start_angle"],
+                           yaw_mode=v["reference_yaw_mode"], yaw_offset=v["reference_yaw_offset"],
+                           compensate=v["compensate"])
 
 
 def config_from_params(v: dict) -> ControllerConfig:
@@ -281,10 +299,7 @@ def config_from_params(v: dict) -> ControllerConfig:
                            sample_period_s=v["ar_sample_period_s"], refit_interval_s=v["ar_refit_interval_s"],
                            ridge=v["ar_ridge"], min_fit_s=min(v["ar_min_fit_s"], v["ar_window_s"]),
                            velocity_model=v["ar_velocity_model"])
-    ref = ReferenceParams(center_world=tuple(v["reference_center_world"]), radius=v["reference_radius"],
-                          period=v["reference_period"], start_angle=v["reference_start_angle"],
-                          yaw_mode=v["reference_yaw_mode"], yaw_offset=v["reference_yaw_offset"],
-                          compensate=v["compensate"])
+    ref = reference_from_params(v)
     return ControllerConfig(
         kind=v["controller"], mpc=mpc, predictor=pred, reference=ref,
         base_offset=BaseOffset.from_xyz_rpy(v["base_offset_xyz"], v["base_offset_rpy"]),
@@ -302,7 +317,8 @@ def baseline_kwargs(kind: str, v: dict) -> dict:
     """Keyword arguments of the baselines' constructors from the node's parameters (bounds: the MPC's)."""
     du = [a * v["t_c"] for a in v["a_max"]]
     if kind == "ik":
-        return dict(gain_pos=v["ik_gain_pos"], gain_rot=v["ik_gain_rot"], u_max=v["u_max"], du_max=du)
+        return dict(gain_pos=v["ik_gain_pos"], gain_rot=v["ik_gain_rot"], u_max=v["u_max"],
+                    du_max=du if v["ik_rate_limited"] else None)
     return dict(gain=v["dls_gain"], damping=v["dls_damping"], u_max=v["u_max"], du_max=du,
                 manipulability_threshold=v["dls_manipulability_threshold"])
 

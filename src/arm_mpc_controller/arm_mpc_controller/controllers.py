@@ -14,7 +14,8 @@ Each :meth:`Controller.step` carries the arm over the command delay (command_del
 the Jacobian once (gen3_sim.model.load_gen3_model), the world reference, the reference seen from base_link (at
 the instant the command acts for IK/DLS; over the horizon from the predicted base for the MPCs), calls the law,
 bounds each joint near its position limits (the joint-limit damper) and finally clamps the command into ±u_max
-and u_prev ± du_max whatever the law did.
+and, for every law that has a rate limit, u_prev ± du_max whatever the law did (the paper's IK has none: the paper
+limits the change per step for its MPC only).
 """
 from __future__ import annotations
 
@@ -122,7 +123,7 @@ class Plan:
 
 @dataclass
 class ControlOutput:
-    u: np.ndarray               # (7,) joint velocity command, inside ±u_max and u_prev ± du_max
+    u: np.ndarray               # (7,) joint velocity command, inside ±u_max (and u_prev ± du_max but for the IK)
     status: str                 # law status ('ok', 'solved', 'fallback_shifted', ..., 'rejected_input')
     p_ref_world: np.ndarray     # (3,) the reference at t, in world
     R_ref_world: np.ndarray     # (3, 3)
@@ -220,11 +221,18 @@ class Controller:
         else:
             from .baselines import DampedLeastSquaresIK, JacobianTransposeIK
 
-            kw = {"u_max": tuple(self.u_max), "du_max": tuple(self.du_max)}  # the same bounds for every law
+            # The paper bounds "the augment of each step" for its MPC only: its IK is saturated at the velocity
+            # limits and nothing else unless cfg.ik gives du_max (ik_rate_limited). DLS is rate-limited as
+            # MoveIt Servo limits accelerations.
             if cfg.kind == "ik":
-                self.law = JacobianTransposeIK(**{**kw, **cfg.ik})
+                self.law = JacobianTransposeIK(**{"u_max": tuple(self.u_max), **cfg.ik})
             else:
-                self.law = DampedLeastSquaresIK(**{**kw, **cfg.dls})
+                self.law = DampedLeastSquaresIK(**{"u_max": tuple(self.u_max), "du_max": tuple(self.du_max),
+                                                   **cfg.dls})
+        # The rate bound of the final clamp: the law's own (none for the paper's IK). Halts always decelerate
+        # within du_max.
+        law_du = self.law.du_max if self.law is not None else self.du_max
+        self._du_law = np.full(self.n, np.inf) if law_du is None else np.asarray(law_du, dtype=float)
 
     # What reconfigure may change while the law runs; everything else shapes its state (the horizon, the
     # predictor's history, the commands on their way) and is fixed for the node's life.
@@ -398,11 +406,11 @@ class Controller:
         near_limit = False
         if prep.u_bounds is not None:  # the joint-limit damper, where Δu can reach it this period
             u_prev = np.clip(self.u_prev, -self.u_max, self.u_max)
-            u_b = np.clip(u, np.minimum(prep.u_bounds[0], u_prev + self.du_max),
-                          np.maximum(prep.u_bounds[1], u_prev - self.du_max))
+            u_b = np.clip(u, np.minimum(prep.u_bounds[0], u_prev + self._du_law),
+                          np.maximum(prep.u_bounds[1], u_prev - self._du_law))
             near_limit = bool(np.any(np.abs(u_b - u) > 1e-9))
             u = u_b
-        u_safe = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), u, self.u_max, self.du_max)
+        u_safe = fallback_command(np.clip(self.u_prev, -self.u_max, self.u_max), u, self.u_max, self._du_law)
         if np.max(np.abs(u_safe - u)) > 1e-9:
             self.clamps += 1
         info["clamps"] = self.clamps

@@ -138,24 +138,33 @@ def test_rate_limit_keeps_the_direction_of_the_change(model):
     assert np.allclose(d / np.linalg.norm(d), dt / np.linalg.norm(dt))
 
 
-def test_step_response_settles_without_ringing(model):
+def step_response(model, ctrl, step=0.05, steps=300):
+    """x of the end effector over a step of the target along x, on the lag plant."""
     p0, R0 = model.fk(Q_HOME)
-    target_p, target_R = p0 + np.array([0.05, 0.0, 0.0]), R0
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_NOM)
+    u_prev, xs = np.zeros(7), []
+    for _ in range(steps):
+        p, R, J = model.fk_jacobian(plant.q)
+        xs.append(p[0] - p0[0])
+        u_prev = ctrl.command(J, pose_error(p, R, p0 + [step, 0.0, 0.0], R0), None, u_prev)
+        plant.step(u_prev, T_C)
+    return np.array(xs)
+
+
+def test_step_responses_at_the_tuned_gains(model):
+    """The gains come from tracking the moving reference (bench/ik_gain.py), not from a step; what a step does
+    with them: the paper's IK settles; the same gains with the MPC's Δu limit ring (why the paper's IK has no
+    such limit here); DLS overshoots at its tracking gain (K·T_m = 0.75 against the joints' lag) and not at 5/s."""
     du_max = model.acceleration_limits * T_C
-    for ctrl in (JacobianTransposeIK(u_max=model.velocity_limits),
-                 JacobianTransposeIK(u_max=model.velocity_limits, du_max=du_max),  # default gains hold with it too
-                 DampedLeastSquaresIK(u_max=model.velocity_limits, du_max=du_max)):
-        plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_NOM)
-        u_prev = np.zeros(7)
-        xs = []
-        for _ in range(300):
-            p, R, J = model.fk_jacobian(plant.q)
-            xs.append(p[0] - p0[0])
-            u_prev = ctrl.command(J, pose_error(p, R, target_p, target_R), None, u_prev)
-            plant.step(u_prev, T_C)
-        xs = np.array(xs)
-        assert abs(xs[-1] - 0.05) < 1e-3, type(ctrl).__name__
-        assert xs.max() < 0.05 * 1.05, type(ctrl).__name__  # overshoot below 5 %
+    for step in (0.05, 0.01):
+        xs = step_response(model, JacobianTransposeIK(u_max=model.velocity_limits), step)
+        assert abs(xs[-1] - step) < 0.05 * step and xs.max() < 1.10 * step
+        xs = step_response(model, JacobianTransposeIK(u_max=model.velocity_limits, du_max=du_max), step)
+        assert np.ptp(xs[-100:]) > step  # a limit cycle, not a settled arm
+        xs = step_response(model, DampedLeastSquaresIK(u_max=model.velocity_limits, du_max=du_max), step)
+        assert abs(xs[-1] - step) < 1e-4 and xs.max() > 1.10 * step
+        xs = step_response(model, DampedLeastSquaresIK(gain=5.0, u_max=model.velocity_limits, du_max=du_max), step)
+        assert abs(xs[-1] - step) < 1e-4 and xs.max() < 1.01 * step
 
 
 def test_dls_with_feed_forward_tracks_better_than_jacobian_transpose(model):

@@ -75,41 +75,69 @@ def _rv(q):
     return quat_to_rotvec(q)
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_every_kind_commands_within_bounds_and_tracks(kind):
-    ctl = make(kind)
-    us, errs, out = closed_loop(ctl)
-    u_max, du_max = ctl.u_max, ctl.du_max
-    assert np.all(np.abs(us) <= u_max + 1e-9)
-    du = np.diff(np.vstack([np.zeros(7), us]), axis=0)
-    assert np.all(np.abs(du) <= du_max + 1e-9)
-    # the vessel moves (5 cm heave, 1.7° roll): a controller that did nothing would be off by cm and degrees
-    # The paper's Jacobian-transpose IK with the baselines' default gains lags the moving circle (0.16 m/s,
-    # yaw 18°/s) by up to ~12 cm / 20° on this plant: for it only boundedness is asserted here (see the report).
-    assert np.mean(errs[50:, 0]) < (0.15 if kind == "ik" else 0.02), kind
-    assert np.degrees(np.mean(errs[50:, 1])) < (30.0 if kind == "ik" else 1.0), kind
-    assert out.info["solve_time_ms"] >= 0.0 and "prediction_nrmse" in out.info
-
-
-def test_doing_nothing_would_be_clearly_worse():
-    """Makes the tracking thresholds above meaningful: the zero command drifts far off."""
-    ctl = make("ik")
+def idle_errors(duration=1.5):
+    """Position and attitude errors of an arm that does nothing (held at home) on the same vessel and reference."""
+    ctl = make("dls")
     model = load_gen3_model()
     errs = []
-    for t in np.arange(0.0, 1.5, T_C):
+    for t in np.arange(0.0, duration, T_C):
         p, q, _, _ = (a[0] for a in vessel(t))
         ref = ctl.reference.at(t)
         R_u = so3_exp(_rv(q))
         p_ee, R_ee = model.fk(Q_HOME)
         p_w = p + R_u @ (ctl.config.base_offset.xyz + p_ee)
         errs.append(pose_errors(p_w, R_u @ R_ee, ref.p[0], ref.R[0]))
-    errs = np.array(errs)
+    return np.array(errs)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_commands_within_bounds_and_tracks(kind):
+    ctl = make(kind)
+    us, errs, out = closed_loop(ctl)
+    u_max, du_max = ctl.u_max, ctl.du_max
+    assert np.all(np.abs(us) <= u_max + 1e-9)
+    du = np.abs(np.diff(np.vstack([np.zeros(7), us]), axis=0))
+    if kind == "ik":  # the paper's IK: saturated at the velocity limits, no bound on the change per step
+        assert np.max(du / du_max) > 1.1
+    else:
+        assert np.all(du <= du_max + 1e-9)
+    if kind == "ik":
+        # The Jacobian transpose has no feed-forward: it lags the moving circle (0.16 m/s, yaw 18°/s). It must
+        # still hold the plate far closer than an arm that does nothing (which is off by ~0.2 m and ~40°).
+        idle = idle_errors()
+        assert np.mean(errs[50:, 0]) < 0.25 * np.mean(idle[50:, 0])
+        assert np.mean(errs[50:, 1]) < 0.25 * np.mean(idle[50:, 1])
+    else:
+        assert np.mean(errs[50:, 0]) < 0.02, kind
+        assert np.degrees(np.mean(errs[50:, 1])) < 1.0, kind
+    assert out.info["solve_time_ms"] >= 0.0 and "prediction_nrmse" in out.info
+
+
+def test_doing_nothing_would_be_clearly_worse():
+    """Makes the tracking thresholds above meaningful: the zero command drifts far off."""
+    errs = idle_errors()
     assert np.mean(errs[50:, 0]) > 0.03 or np.degrees(np.mean(errs[50:, 1])) > 1.5
 
 
+def test_the_ik_is_rate_limited_only_when_asked():
+    """ik_rate_limited (cfg.ik du_max): the MPC's Δu bound on the IK too; without it, only the velocity limits."""
+    T_m = np.full(7, 0.05)
+    for limited in (False, True):
+        ik = {"du_max": tuple(MPCParams().du_max)} if limited else {}
+        ctl = Controller(ControllerConfig(kind="ik", ik=ik))
+        ctl.add_base_sample(0.0, [0, 0, -0.4], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
+        out = ctl.step(0.0, Q_HOME + 0.3, np.zeros(7), T_m)
+        assert np.all(np.abs(out.u) <= ctl.u_max + 1e-9)
+        if limited:
+            assert np.all(np.abs(out.u) <= ctl.du_max + 1e-9)
+        else:
+            assert np.max(np.abs(out.u) / ctl.du_max) > 2.0
+
+
 def test_large_steps_are_rate_limited_and_saturated():
-    """Far from the reference the laws ask for big velocities: the facade keeps both bounds."""
-    for kind in ("ik", "dls", "mpc"):
+    """Far from the reference the laws ask for big velocities: the facade keeps both bounds (the IK: its
+    velocity bound; see test_the_ik_is_rate_limited_only_when_asked)."""
+    for kind in ("dls", "mpc"):
         ctl = make(kind)
         ctl.add_base_sample(0.0, [0, 0, -0.4], [0, 0, 0, 1], [0, 0, 0], [0, 0, 0])
         prev = np.zeros(7)
