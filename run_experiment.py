@@ -627,10 +627,10 @@ def parse_args(argv=None):
                     choices=["joint_velocity", "forward_velocity", "twist", "joint_trajectory"],
                     help="what the controller drives the arm through (ros2_kortex's interfaces; README 'On a real "
                          "Gen3'); the sim takes each (default joint_velocity)")
-    ap.add_argument("--world", nargs="+", default=["ideal"], metavar="WORLD",
+    ap.add_argument("--world", nargs="+", default=["realistic"], metavar="WORLD",
                     help="what lies between the truth and the controllers: a name of config/worlds/ (ideal: the "
                          "truth relayed; realistic: sensors and an estimator) or the path of your own world file; "
-                         "several run one after the other (default ideal)")
+                         "several run one after the other (default realistic)")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "experiment", help="output directory")
     ap.add_argument("--in-process", action="store_true", help="all nodes in this process under one executor")
     ap.add_argument("--warmup", type=float, default=5.0, help="sim seconds left out of the metrics (default 5)")
@@ -711,6 +711,7 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
                                                        true_time_constant_median_ms)
 
     rec = read_recording(result["recording"])
+    rec.task = task_reference_params(run)
     m = summarise(rec, warmup)
     solve = solve_times_ms(rec)
     base_err = base_estimate_rms(rec, warmup)
@@ -724,7 +725,8 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         **{k: m[k] for k in ("mean_position_error_cm", "rms_position_error_cm", "max_position_error_cm",
                              "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg",
                              "mean_tilt_error_deg", "sensing_floor_position_cm", "sensing_floor_attitude_deg",
-                             "sensing_floor_tilt_deg")},
+                             "sensing_floor_tilt_deg", "published_reference_offset_position_cm",
+                             "published_reference_offset_attitude_deg")},
         "mpc_solve_ms_p50": solve[0] if run.controller in MPC_CONTROLLERS else None,
         "mpc_solve_ms_p99": solve[1] if run.controller in MPC_CONTROLLERS else None,
         "deadline_misses": int(last_diag(rec, "sim_node", "deadline_misses") or 0),
@@ -759,6 +761,16 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "recording": result["recording"],
     }
     return row
+
+
+def task_reference_params(run: Run):
+    """The task every controller of the run is scored against (ReferenceParams): the reference_* parameters and
+    `compensate` as the controller node got them (its table, config/arm_mpc_controller.yaml, the world)."""
+    from arm_mpc_controller.controller_node import reference_from_params
+    from experiment import world_loop
+
+    v = world_loop.controller_values(run.world_def, run.controller, node=run.controller_node)
+    return reference_from_params(v)
 
 
 def plant_figures(run: Run) -> dict:
@@ -809,7 +821,9 @@ def main(argv=None) -> int:
                 from arm_mpc_controller.evaluation.metrics import read_recording
 
                 if run.seed == 1 and run.world == args.world[0]:  # the figures: the bundled bag, the first world
-                    recs[(run.scenario, run.controller)] = read_recording(result["recording"])
+                    rec = read_recording(result["recording"])
+                    rec.task = task_reference_params(run)
+                    recs[(run.scenario, run.controller)] = rec
             except ValueError as e:
                 faults.append(f"{run.name}: {e}")
         write_outputs(args, rows, recs)

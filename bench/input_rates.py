@@ -62,7 +62,7 @@ def main(argv=None) -> int:
                     writers[kind](bag, m, rate=rate, nan_at=nan_at)
                     out = Path(tmp) / f"out_{kind}_{rate:g}_{nan_pct}"
                     with contextlib.redirect_stdout(io.StringIO()):  # the runs' own progress lines
-                        code = run_experiment.main(["--bag", str(bag), "--controller", a.controller, "--duration",
+                        code = run_experiment.main(["--bag", str(bag), "--controller", a.controller, "--world", "ideal", "--duration",
                                                     str(a.duration), "--warmup", "1", "--in-process", "--quiet",
                                                     "--out", str(out), "--domain-base", str(domain)])
                     row = {"kind": kind, "rate_hz": rate, "nan_pct": nan_pct, "exit": code}

@@ -383,7 +383,7 @@ def scenario_controller_killed(out: Path, domain: int, kill_at_sim_s: float = 1.
     the kill at its real-time factor (about 2 here; a 4 s run once ended before the kill)."""
     out = Path(out)
     cmd = [sys.executable, str(ROOT / "run_experiment.py"), "--scenario", "open_sea", "--controller", "mpc",
-           "--duration", str(duration_s), "--warmup", "0.5", "--out", str(out), "--domain-base", str(domain)]
+           "--world", "ideal", "--duration", str(duration_s), "--warmup", "0.5", "--out", str(out), "--domain-base", str(domain)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     err_chunks: list[str] = []
@@ -674,7 +674,7 @@ def scenario_rough_sea(out: Path, domain: int, duration_s: float = 5.0) -> dict:
         raise RuntimeError(f"make_bags failed: {mk.stderr.strip()[-300:]}")
     bag = bag_dir / "open_sea_ss3"
     res_run = subprocess.run([sys.executable, str(ROOT / "run_experiment.py"), "--bag", str(bag), "--controller",
-                              "mpc", "--duration", str(duration_s), "--warmup", "1", "--quiet", "--out",
+                              "mpc", "--world", "ideal", "--duration", str(duration_s), "--warmup", "1", "--quiet", "--out",
                               str(out / "exp"), "--domain-base", str(domain)],
                              capture_output=True, text=True, timeout=240)
     import json

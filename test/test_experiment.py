@@ -48,6 +48,7 @@ def _children_of_workspace(domain: int) -> list[str]:
 def _run_in_process(tmp_path, controller, duration="3", scenario="open_sea", name="a", extra=()):
     out = tmp_path / name
     code = run_experiment.main(["--scenario", scenario, "--controller", controller, "--duration", duration,
+                                "--world", "ideal",
                                 "--warmup", "1", "--in-process", "--quiet", "--out", str(out),
                                 "--domain-base", str(_domain()), *extra])
     assert code == 0
@@ -89,7 +90,7 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     # Real time: the sim paces /clock on the wall clock and the player follows it (one clock, not two started
     # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
     out = tmp_path / "rt"
-    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "4",
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "4", "--world", "ideal",
                           "--warmup", "1", "--mode", "realtime", "--out", str(out), "--domain-base", str(_domain())],
                          capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
@@ -102,7 +103,7 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
 
 
 def test_interrupted_run_leaves_no_process(tmp_path):
-    proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", "mpc", "--duration", "600",
+    proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", "mpc", "--duration", "600", "--world", "ideal",
                              "--out", str(tmp_path / "int"), "--domain-base", str(_domain())],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.integration
 
 def _run(tmp_path, bag, duration="8"):
     out = tmp_path / "out"
-    code = run_experiment.main(["--bag", str(bag), "--controller", "dls", "--duration", duration, "--warmup", "1",
+    code = run_experiment.main(["--bag", str(bag), "--controller", "dls", "--world", "ideal", "--duration", duration, "--warmup", "1",
                                 "--in-process", "--quiet", "--out", str(out),
                                 "--domain-base", os.environ["ROS_DOMAIN_ID"]])
     assert code == 0

@@ -1,8 +1,9 @@
 """Metrics of one experiment run, computed from its recording only (pure: numpy + mcap + rclpy.serialization).
 
-The recording is the truth: the simulator's end-effector pose in `world`, the reference the controller was
-tracking at the same tick, the observer's T_m next to the simulator's true T_m, and the nodes' diagnostics.
-Nothing here asks a node for a number.
+The recording is the truth: the simulator's end-effector pose in `world`, the vessel's true pose, the
+observer's T_m next to the simulator's true T_m, and the nodes' diagnostics. The reference every run is scored
+against is computed here from the task's parameters (task_reference), not taken from the controller (whose
+published reference is a diagnostic). Nothing here asks a node for a number.
 """
 from __future__ import annotations
 
@@ -76,6 +77,9 @@ class RunRecording:
     tm_true: tuple[np.ndarray, np.ndarray, list[str]] | None
     cmd: tuple[np.ndarray, np.ndarray] | None  # t, (N, 7) velocities
     diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = field(default_factory=dict)
+    # The task the run is scored against (ReferenceParams), set by whoever knows it (run_experiment: the
+    # controller's parameters); None: the recording's own published reference (tracking_errors).
+    task: object | None = None
 
 
 def _ns(stamp) -> int:
@@ -157,12 +161,48 @@ def read_recording(path: str | Path) -> RunRecording:
     )
 
 
-def tracking_errors(rec: RunRecording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per tick: sim time, position error |p - p_ref| (m) and attitude error angle(R_ref^T R) (rad).
+def task_reference(t: np.ndarray, reference, truth: PoseSeries | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The task's reference in world at times t, computed by the evaluation itself: (p (N, 3), R (N, 3, 3)).
 
-    Ticks are matched by exact stamp: the reference a controller published for tick k against the arm's
-    true pose at the same tick.
+    ``reference`` is the task (arm_mpc_controller.reference.ReferenceParams: the circle, its period and yaw, and
+    what is compensated). With ``compensate='attitude_only'`` the circle rides with the vessel's TRUE position
+    (``truth``: /usv/truth/pose, interpolated as the simulator interpolates the bag), not with any controller's
+    estimate of it. Every controller is scored against this one reference.
     """
+    from ..reference import WorldReference
+
+    t = np.asarray(t, dtype=float)
+    usv_p = None
+    if reference.compensate == "attitude_only":
+        if truth is None or truth.t.size < 2:
+            raise ValueError("the task's reference rides with the vessel (compensate: attitude_only) but the "
+                             f"recording has no {TRUTH_POSE_TOPIC}; record it to evaluate the run")
+        usv_p = np.stack([np.interp(t, truth.t, truth.p[:, k]) for k in range(3)], axis=1)
+    ref = WorldReference(reference).at(t, usv_p=usv_p)
+    return ref.p, ref.R
+
+
+def scored_ticks(rec: RunRecording) -> np.ndarray:
+    """Indices into rec.ee of the ticks scored: every end-effector pose the simulator published from the
+    controller's first reference on (a controller that stops publishing is still scored, against the task)."""
+    return np.flatnonzero(rec.ee.t >= rec.ref.t[0] - 1e-9)
+
+
+def tracking_errors(rec: RunRecording, reference=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per tick: sim time, position error |p - p_ref| (m) and attitude error angle(R_refᵀ R) (rad) of the arm's
+    true pose in world.
+
+    ``reference`` (ReferenceParams): against the task's reference (task_reference), the scorer of every run.
+    None: against the reference the controller published for the same tick (matched by exact stamp), for a
+    recording whose task is not known; that one is the controller's own view (its estimate of the vessel).
+    """
+    reference = reference if reference is not None else rec.task
+    if reference is not None:
+        i = scored_ticks(rec)
+        t = rec.ee.t[i]
+        p_ref, R_ref = task_reference(t, reference, rec.base_truth)
+        R_rel = np.einsum("nji,njk->nik", R_ref, rec.ee.R[i])
+        return t, np.linalg.norm(rec.ee.p[i] - p_ref, axis=1), rotation_angle(R_rel)
     common, i_ee, i_ref = np.intersect1d(np.round(rec.ee.t * 1e9).astype(np.int64),
                                          np.round(rec.ref.t * 1e9).astype(np.int64), return_indices=True)
     p_err = np.linalg.norm(rec.ee.p[i_ee] - rec.ref.p[i_ref], axis=1)
@@ -170,11 +210,31 @@ def tracking_errors(rec: RunRecording) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return common / 1e9, p_err, rotation_angle(R_rel)
 
 
-def tilt_errors(rec: RunRecording) -> np.ndarray:
-    """Per tick (the ticks of tracking_errors): the plate normal's tilt from the reference's [rad]."""
+def tilt_errors(rec: RunRecording, reference=None) -> np.ndarray:
+    """Per tick (the ticks of tracking_errors): the plate normal's tilt from the reference's [rad]. The task's
+    plate is level, so against the task this is the tilt from vertical in C_h (the paper's roll and pitch)."""
+    reference = reference if reference is not None else rec.task
+    if reference is not None:
+        i = scored_ticks(rec)
+        _, R_ref = task_reference(rec.ee.t[i], reference, rec.base_truth)
+        return tilt_angle(rec.ee.R[i], R_ref)
     _, i_ee, i_ref = np.intersect1d(np.round(rec.ee.t * 1e9).astype(np.int64),
                                     np.round(rec.ref.t * 1e9).astype(np.int64), return_indices=True)
     return tilt_angle(rec.ee.R[i_ee], rec.ref.R[i_ref])
+
+
+def published_reference_offset(rec: RunRecording, reference, warmup_s: float) -> dict:
+    """A diagnostic: how far the reference a controller published (its own view: the task seen through its
+    estimate of the vessel) lies from the task's, mean over the ticks after the warm-up: position [cm] and
+    angle [deg]."""
+    t = rec.ref.t[rec.ref.t >= warmup_s]
+    if t.size == 0:
+        return {"position_cm": None, "attitude_deg": None}
+    keep = rec.ref.t >= warmup_s
+    p_ref, R_ref = task_reference(t, reference, rec.base_truth)
+    R_rel = np.einsum("nji,njk->nik", R_ref, rec.ref.R[keep])
+    return {"position_cm": float(100.0 * np.linalg.norm(rec.ref.p[keep] - p_ref, axis=1).mean()),
+            "attitude_deg": float(np.degrees(rotation_angle(R_rel)).mean())}
 
 
 def time_constant_error_pct(rec: RunRecording, warmup_s: float) -> float | None:
@@ -305,9 +365,11 @@ def sensing_floor(ref: PoseSeries, est: PoseSeries, truth: PoseSeries) -> dict:
             "tilt": tilt_angle(R_act, R_ref)}
 
 
-def summarise(rec: RunRecording, warmup_s: float) -> dict:
-    """The error figures of summary.json for one run (errors after `warmup_s` of sim time)."""
-    t, p_err, a_err = tracking_errors(rec)
+def summarise(rec: RunRecording, warmup_s: float, reference=None) -> dict:
+    """The error figures of summary.json for one run (errors after `warmup_s` of sim time), against the task's
+    reference (``reference``: ReferenceParams; None: rec.task, else the published one, see tracking_errors)."""
+    reference = reference if reference is not None else rec.task
+    t, p_err, a_err = tracking_errors(rec, reference)
     keep = t >= warmup_s
     if not keep.any():
         raise ValueError(f"the run has no ticks after the {warmup_s} s warm-up: run longer than that")
@@ -328,12 +390,15 @@ def summarise(rec: RunRecording, warmup_s: float) -> dict:
         "mean_attitude_error_deg": float(a_deg.mean()),
         "rms_attitude_error_deg": float(np.sqrt((a_deg**2).mean())),
         "max_attitude_error_deg": float(a_deg.max()),
-        "mean_tilt_error_deg": float(np.degrees(tilt_errors(rec)[keep]).mean()),
+        "mean_tilt_error_deg": float(np.degrees(tilt_errors(rec, reference)[keep]).mean()),
         "time_constant_error_pct": time_constant_error_pct(rec, warmup_s),
         # the sensing floor: a perfect arm on the estimated vessel pose (= 0 when the truth is relayed)
         "sensing_floor_position_cm": floor["position_cm"],
         "sensing_floor_attitude_deg": floor["attitude_deg"],
         "sensing_floor_tilt_deg": floor["tilt_deg"],
+        **({} if reference is None else {
+            f"published_reference_offset_{k}": v
+            for k, v in published_reference_offset(rec, reference, warmup_s).items()}),
     }
 
 

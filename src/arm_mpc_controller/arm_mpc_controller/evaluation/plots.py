@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import RunRecording, roll_pitch, tracking_errors
+from .metrics import RunRecording, roll_pitch, scored_ticks, task_reference, tracking_errors
 
 
 def _plt():
@@ -69,9 +69,14 @@ def plot_position(runs: dict[tuple[str, str], RunRecording], path: Path) -> None
             rec = runs.get((s, c))
             if rec is None:
                 continue
-            if not ref_drawn:
-                ax_p.plot(rec.ref.t, rec.ref.p[:, 0], "k", lw=1.2, label="x_ref, y_ref")
-                ax_p.plot(rec.ref.t, rec.ref.p[:, 1], "k", lw=1.2)
+            if not ref_drawn:  # the task's reference (the one every run is scored against), else the published one
+                if rec.task is not None:
+                    t_ref = rec.ee.t[scored_ticks(rec)]
+                    p_ref = task_reference(t_ref, rec.task, rec.base_truth)[0]
+                else:
+                    t_ref, p_ref = rec.ref.t, rec.ref.p
+                ax_p.plot(t_ref, p_ref[:, 0], "k", lw=1.2, label="x_ref, y_ref")
+                ax_p.plot(t_ref, p_ref[:, 1], "k", lw=1.2)
                 ref_drawn = True
             line, = ax_p.plot(rec.ee.t, rec.ee.p[:, 0], lw=0.7, label=c)
             ax_p.plot(rec.ee.t, rec.ee.p[:, 1], lw=0.7, color=line.get_color(), ls="--")

@@ -51,11 +51,13 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     if any("world" in r for r in runs) and not command == "":
         lines += [f"World: `{worlds[0]}`.", ""]
     lines += [
-        "Mean errors in `world` over each run after its warm-up, measured from the recordings; the paper's",
+        "Mean errors in `world` over each run after its warm-up, measured from the recordings against the task's",
+        "reference (computed by the evaluation from the task's parameters and the vessel's true motion); the paper's",
         "figures (Section III) beside them. Several seeds of a scenario are shown as mean ± half-range.",
         "",
-        "| sea state | controller | position error (cm) | attitude error (deg) | tilt error (deg) | paper: position (cm) "
-        "| paper: attitude (deg) | max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) | T_m error (%) | RTF |",
+        "| sea state | controller | position error (cm) | paper: position (cm) | tilt error (deg) "
+        "| paper: attitude (deg) | attitude error (deg) | max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) "
+        "| T_m error (%) | RTF |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in scenarios:
@@ -75,12 +77,14 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
             if rs[0].get("mpc_solve_ms_p50") is not None:
                 solve = f"{cell('mpc_solve_ms_p50', 3)} / {cell('mpc_solve_ms_p99', 3)}"
             lines.append(
-                f"| {s} | {LABELS.get(c, c)} | {cell('mean_position_error_cm', 3)} | {cell('mean_attitude_error_deg', 3)} "
-                f"| {cell('mean_tilt_error_deg', 3)} | {pp} | {pa} | {cell('max_position_error_cm')} | {cell('max_attitude_error_deg')} | {solve} "
+                f"| {s} | {LABELS.get(c, c)} | {cell('mean_position_error_cm', 3)} | {pp} "
+                f"| {cell('mean_tilt_error_deg', 3)} | {pa} | {cell('mean_attitude_error_deg', 3)} "
+                f"| {cell('max_position_error_cm')} | {cell('max_attitude_error_deg')} | {solve} "
                 f"| {cell('time_constant_error_pct', 1)} | {cell('realtime_factor', 2)} |"
             )
-    lines += ["", "Attitude error: the full angle between the plate's and the reference's orientation (yaw included); "
-              "tilt: the plate normal's angle from the reference's (roll and pitch, as the paper's Fig. 3).", ""]
+    lines += ["", "Tilt error: the plate normal's angle from vertical in C_h (roll and pitch: what the paper's Fig. 3 "
+              "shows and its attitude figures measure); attitude error: the full angle between the plate's and the "
+              "reference's orientation (yaw included).", ""]
     lines += [*floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs)]
     return "\n".join(lines) + "\n"
 
@@ -136,7 +140,8 @@ def improvement_lines(runs: list[dict]) -> list[str]:
             if base not in by:
                 continue
             parts = []
-            for key, name in (("mean_position_error_cm", "position"), ("mean_attitude_error_deg", "attitude")):
+            for key, name in (("mean_position_error_cm", "position"), ("mean_tilt_error_deg", "tilt"),
+                              ("mean_attitude_error_deg", "attitude")):
                 m = statistics.fmean(r[key] for r in by["mpc"])
                 b = statistics.fmean(r[key] for r in by[base])
                 if b <= 0:
