@@ -9,9 +9,11 @@ run's seed (noise_seed and plant_seed + seed, as run_experiment.py sets them), a
 * the command path (delay, jitter: gen3_sim.command_path.CommandPath, as sim_node),
 * the joint encoders (gen3_sim.sensors.JointEncoders, as sim_node),
 * the base motion the controller is given: in a world with the estimator, the hull IMU and RTK GNSS of
-  gen3_sim.sensors measured on the bag's truth and fused by usv_motion_player.estimator in stamp order, as sim_node
-  and usv_state_estimator do it (a fix stamped at or before an IMU sample is used before it); each estimate carries
-  its IMU sample's stamp. Without the estimator: the bag's truth, as the player relays it.
+  gen3_sim.sensors measured on the bag's truth (as the sim holds it: closed_loop.truth_samples) and fused by
+  usv_motion_player.estimator in stamp order, as sim_node and usv_state_estimator do it (a fix stamped at or before
+  an IMU sample is used before it; a fix through the NavSatFix's latitude/longitude/height and back,
+  gen3_sim.sensors.gnss_as_received); each estimate carries its IMU sample's stamp and the attitude as the node
+  publishes it (estimator.rotation_quat_xyzw). Without the estimator: the bag's truth, as the player relays it.
 
 The estimated base motion does not depend on the arm, so it is computed once per (bag, world, seed) and reused by
 every controller of a sweep (``world_inputs``).
@@ -47,10 +49,12 @@ def sim_values(world, seed: int = 1) -> dict:
     return v
 
 
-def controller_values(world, kind: str, node: str = "mpc_node", **overrides) -> dict:
-    """A controller node's parameters in this world (its table, config/arm_mpc_controller.yaml, the world)."""
-    from arm_mpc_controller.controller_node import spec_for
+def controller_values(world, kind: str, node: str | None = None, **overrides) -> dict:
+    """A controller node's parameters in this world (its table, config/arm_mpc_controller.yaml, the world); the
+    node is the one that runs ``kind`` (ik_node, dls_node, mpc_node) unless ``node`` says otherwise."""
+    from arm_mpc_controller.controller_node import node_for, spec_for
 
+    node = node or node_for(kind)
     v = {**_defaults(spec_for(node)), **_yaml("arm_mpc_controller.yaml", node), **world.params(node)}
     v.update(controller=kind, **overrides)
     return v
@@ -66,9 +70,16 @@ def observer_params(world, **overrides):
     return replace(from_values(v), **overrides)
 
 
+def _closed_loop():
+    from arm_mpc_controller.evaluation import closed_loop
+
+    return closed_loop
+
+
 @dataclass
 class BaseSamples:
-    """Base motion as the controller receives it: stamps in sim time [s], usv pose in world, body twist/accel."""
+    """Base motion as the controller receives it: stamps in sim time [s], usv pose in world, body twist/accel
+    (arm_mpc_controller.evaluation.closed_loop.BaseFeed's fields)."""
 
     t: np.ndarray
     p: np.ndarray
@@ -79,8 +90,14 @@ class BaseSamples:
 
     @classmethod
     def of_track(cls, track, start_offset_s: float = 0.0) -> "BaseSamples":
-        """The truth as the player relays it (re-stamped to sim time)."""
-        return cls(track.t - start_offset_s, track.p, track.quat, track.v_body, track.w_body, track.a_body)
+        """The truth as the player relays it: its samples, re-stamped to sim time as it stamps them (ns)."""
+        from usv_motion_player.playback import Schedule
+
+        sch = Schedule(track, start_offset_s)
+        i0 = int(sch.seg_idx[0])  # the segment played (the whole bag from offset 0: its arrays themselves)
+        cut = (lambda a: a) if i0 == 0 else (lambda a: a[i0:])
+        return cls(sch.seg_ns * 1e-9, cut(track.p), cut(track.quat), cut(track.v_body), cut(track.w_body),
+                   cut(track.a_body))
 
 
 def hull_sensors(sim: dict, gnss_dropouts=()):
@@ -100,11 +117,9 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
 
     Returns the samples and the estimator's counters. gnss_enabled False: the IMU alone; gnss_dropouts:
     outages (start, end) [s] added to the world's."""
-    import pinocchio as pin
-
-    from arm_mpc_controller.evaluation.closed_loop import base_state
-    from usv_motion_player.estimator import UsvStateEstimator
-    from usv_motion_player.estimator_node import PARAMS as EST, estimator_params
+    from gen3_sim.sensors import gnss_as_received
+    from usv_motion_player.estimator import UsvStateEstimator, rotation_quat_xyzw
+    from usv_motion_player.estimator_node import estimator_params
 
     sim = sim_values(world, seed)
     imu, gnss = hull_sensors(sim, gnss_dropouts)
@@ -112,27 +127,42 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
         raise ValueError(f"world '{world.name}': the estimator needs the simulated hull IMU (sim_node imu_enabled)")
     if gnss_enabled is False:
         gnss = None
-    est = UsvStateEstimator(estimator_params({**_defaults(EST), **world.params("usv_state_estimator")}),
-                            initial_rpy=initial_rpy)
+    ev = estimator_values(world)
+    if initial_rpy is None and ev["initial_attitude"] == "given":  # as the node starts
+        initial_rpy = ev["initial_rpy"]
+    est = UsvStateEstimator(estimator_params(ev), initial_rpy=initial_rpy)
     end_ns = int((duration_s if duration_s is not None else track.duration - 0.5) * 1e9)
+    # The truth as the sim holds it (its samples, stamps and interpolation), a second past the last sample
+    # measured: the sensors measure it at their own instants.
+    truth = _closed_loop().truth_samples(track, 0.0, end_ns * 1e-9 + 1.0, sim["base_stale_s"])
     cols = {k: [] for k in ("t", "p", "quat", "v_body", "w_body", "a_body")}
     while True:
         r_imu = imu.next_release_ns()
         r_gnss = gnss.next_release_ns() if gnss is not None else None
         if r_gnss is not None and r_gnss <= r_imu:  # a fix stamped <= the IMU sample is used before it
-            s = gnss.sample(base_state(track, gnss.next_measured_ns() * 1e-9))
-            est.gnss(s.stamp_ns, s.position if s.fix else None, s.sigma)
+            s = gnss.sample(truth.at(gnss.next_measured_ns())[0])
+            # through the sim's NavSatFix and the estimator node's conversion back, as the nodes do it
+            pos, sigma = gnss_as_received(s, sim["gnss_datum"], ev["gnss_datum"])
+            est.gnss(s.stamp_ns, pos, sigma)
             continue
         if r_imu > end_ns:
             break
-        s = imu.sample(base_state(track, imu.next_measured_ns() * 1e-9))
+        s = imu.sample(truth.at(imu.next_measured_ns())[0])
+        # the sensor_msgs/Imu fields are doubles: the node gets the sample's numbers as they are
         o = est.imu(s.stamp_ns, s.gyro, s.accel)
-        q = pin.Quaternion(o.R)
-        for k, v in (("t", o.stamp_ns * 1e-9), ("p", o.p), ("quat", (q.x, q.y, q.z, q.w)), ("v_body", o.v_body),
+        for k, v in (("t", o.stamp_ns * 1e-9), ("p", o.p), ("quat", rotation_quat_xyzw(o.R)), ("v_body", o.v_body),
                      ("w_body", o.w_body), ("a_body", o.a_body)):
             cols[k].append(v)
     arr = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
     return BaseSamples(**arr), dict(est.stats)
+
+
+def estimator_values(world) -> dict:
+    """usv_state_estimator's parameters in this world (its table, config/usv_motion_player.yaml, the world)."""
+    from usv_motion_player.estimator_node import PARAMS as EST
+
+    return {**_defaults(EST), **_yaml("usv_motion_player.yaml", "usv_state_estimator"),
+            **world.params("usv_state_estimator")}
 
 
 @dataclass
@@ -195,4 +225,5 @@ def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s
                            command_path=inputs.command_path(), encoders=inputs.encoders(),
                            # without an estimator the loop feeds the bag's truth itself (and has no sensing floor)
                            base_samples=inputs.base if inputs.world.estimator else None, trace=trace,
-                           true_tm_period_s=inputs.sim["true_time_constants_period_s"])
+                           true_tm_period_s=inputs.sim["true_time_constants_period_s"],
+                           base_stale_s=inputs.sim["base_stale_s"])

@@ -54,3 +54,37 @@ def test_the_realistic_base_is_the_estimate_not_the_truth():
     err = np.linalg.norm(b.p - true_p, axis=1)[100:]
     assert 1e-4 < np.median(err) < 0.05
     assert inp.sim_kwargs["plant"].payload_mass == 1.0 and inp.command_path().delay_ns == 2_000_000
+
+
+@pytest.mark.parametrize("world, controller, warmup", [("realistic", "mpc", 0.5), ("realistic", "ik", 0.5),
+                                                    ("ideal", "dls", 0.0)])
+def test_the_pure_loop_is_the_node_graph_bit_for_bit(world, controller, warmup, tmp_path):
+    """In lockstep the pure loop is the node graph, number for number: the same base (the sim's truth buffer and the
+    player's stamps), the same estimator input (GNSS through the NavSatFix and back), the same quaternions, the
+    same scoring; tick 0 included (warm-up 0: the sim's first end-effector pose waits for the base)."""
+    import json
+    import os
+
+    from arm_mpc_controller.evaluation.metrics import read_recording
+    from usv_motion_player.base_motion import load_base_motion
+
+    run_experiment.use_workspace_in_this_process()
+    dur, out = 2.0, tmp_path / "graph"
+    assert run_experiment.main(["--scenario", "open_sea", "--controller", controller, "--duration", str(dur),
+                                "--warmup", str(warmup), "--world", world, "--in-process", "--quiet", "--out",
+                                str(out), "--domain-base", os.environ["ROS_DOMAIN_ID"]]) == 0
+    row = json.loads((out / "summary.json").read_text())[0]
+    bag = ROOT / "bags" / "open_sea_ss3"
+    track = load_base_motion(bag)
+    trace = []
+    r = world_loop.run_world(track, world_loop.world_inputs(track, load_world(world), 1, dur + 1.0), controller,
+                             dur, warmup, bag_path=bag, trace=trace)
+    assert (r.mean_position_error_cm, r.mean_attitude_error_deg, r.mean_tilt_error_deg, r.ticks) == (
+        row["mean_position_error_cm"], row["mean_attitude_error_deg"], row["mean_tilt_error_deg"],
+        row["ticks_evaluated"])
+    rec = read_recording(next((out / f"open_sea_{controller}" / "recording").glob("*.mcap")))
+    t_cmd, u_cmd = rec.cmd
+    stamps = np.round(t_cmd * 1e9).astype(np.int64)
+    for t_k, _, u, _, _ in trace:
+        i = int(np.searchsorted(stamps, round(t_k * 1e9)))
+        assert stamps[i] == round(t_k * 1e9) and np.array_equal(u_cmd[i], u), t_k

@@ -17,12 +17,13 @@ def track():
 
 
 def test_dls_tracks_the_open_sea_far_better_than_ik(track):
-    dls = run_closed_loop(track, ControllerConfig(kind="dls"), 2.5, 1.0)
-    ik = run_closed_loop(track, ControllerConfig(kind="ik"), 2.5, 1.0)
-    assert dls.ticks == 150
-    assert dls.mean_position_error_cm < 2.0
+    # after DLS's start-up transient (its tracking gain overshoots the initial error for about a second)
+    dls = run_closed_loop(track, ControllerConfig(kind="dls"), 6.0, 2.0)
+    ik = run_closed_loop(track, ControllerConfig(kind="ik"), 6.0, 2.0)
+    assert dls.ticks == 401  # t = 2.00 ... 6.00 s: the ticks after the warm-up and the pose after the last command
+    assert dls.mean_position_error_cm < 1.0
     assert ik.mean_position_error_cm > 3 * dls.mean_position_error_cm
-    assert dls.time_constant_error_pct is None and dls.statuses == {"ok": 250}
+    assert dls.time_constant_error_pct is None and dls.statuses == {"ok": 600}
 
 
 def test_mpc_with_observer_runs_and_estimates_T_m(track):

@@ -272,8 +272,49 @@ class JointStateClock:
         self._draw()
 
 
+def enu_to_geodetic(position, datum=DATUM) -> tuple[float, float, float]:
+    """A `world` (ENU at ``datum``) position as the receiver reports it: latitude, longitude [deg], ellipsoidal
+    height [m] (WGS-84). The sim's NavSatFix carries these; :func:`geodetic_to_enu` is its inverse (to ~1e-11 m:
+    not bit for bit, so a consumer of the sim's GNSS without ROS takes both ways, :func:`gnss_as_received`)."""
+    import pymap3d
+
+    lat0, lon0, h0 = (float(x) for x in datum)
+    lat, lon, h = pymap3d.enu2geodetic(*(float(x) for x in position), lat0, lon0, h0)
+    return float(lat), float(lon), float(h)
+
+
+def geodetic_to_enu(lat: float, lon: float, h: float, datum=DATUM) -> np.ndarray:
+    """A geodetic position (deg, deg, m) in `world`, the ENU frame at ``datum`` (what the estimator node makes of
+    a NavSatFix)."""
+    import pymap3d
+
+    lat0, lon0, h0 = (float(x) for x in datum)
+    return np.array(pymap3d.geodetic2enu(float(lat), float(lon), float(h), lat0, lon0, h0), dtype=float)
+
+
+def sigma_to_variances(sigma) -> list[float]:
+    """The diagonal of a NavSatFix's position_covariance for per-axis σ (east, north, up) [m²]."""
+    return [float(x) ** 2 for x in sigma]
+
+
+def variances_to_sigma(variances) -> np.ndarray:
+    """Per-axis σ [m] of a NavSatFix's covariance diagonal (negative entries read as 0)."""
+    return np.sqrt(np.maximum(np.asarray([float(v) for v in variances]), 0.0))
+
+
+def gnss_as_received(sample: GnssSample, sim_datum=DATUM, estimator_datum=DATUM):
+    """(position in world | None without a fix, σ) of a GnssSample as the estimator node gets it from the sim's
+    NavSatFix: the position through latitude/longitude/height and back, σ through the variances, bit for bit as
+    the two nodes do it (experiment.world_loop feeds the estimator core with this)."""
+    sigma = variances_to_sigma(sigma_to_variances(sample.sigma))
+    if not sample.fix:
+        return None, sigma
+    return geodetic_to_enu(*enu_to_geodetic(sample.position, sim_datum), estimator_datum), sigma
+
+
 __all__ = ["DATUM", "ImuSpec", "GnssSpec", "EncoderSpec", "HullImu", "RtkGnss", "JointEncoders", "ImuSample",
-           "GnssSample", "JointStateClock"]
+           "GnssSample", "JointStateClock", "enu_to_geodetic", "geodetic_to_enu", "sigma_to_variances",
+           "variances_to_sigma", "gnss_as_received"]
 
 
 def hull_sensors_from_params(p: dict) -> dict:

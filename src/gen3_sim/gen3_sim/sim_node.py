@@ -15,7 +15,6 @@ clock (gen3_sim.sensors.JointStateClock), off the physics grid, with the state i
 from __future__ import annotations
 
 import array
-import bisect
 import math
 import time
 
@@ -28,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from . import node_utils as nu
+from .base_samples import BaseSampleBuffer, base_state_from_fields, matrix_quat_xyzw
 from .builtin_motion import SinusoidalBaseMotion
 from .command_interfaces import (INTERFACES, TOOL_FRAME, TrajectoryFollower, TwistDrive,
                                  trajectory_from_points)
@@ -35,7 +35,8 @@ from .command_path import CommandPath
 from .dynamics import ArmOnMovingBase, BaseState, plant_errors_from_params
 from .model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
                     load_gen3_model)
-from .sensors import DATUM, encoders_from_params, hull_sensors_from_params, joint_state_clock_from_params
+from .sensors import (DATUM, encoders_from_params, enu_to_geodetic, hull_sensors_from_params,
+                      joint_state_clock_from_params, sigma_to_variances)
 
 NODE_NAME = "sim_node"
 P = nu.Param
@@ -291,10 +292,8 @@ class SimNode(Node):
         self._ctl_every = max(1, round(self.tc_ns / self.js_ns))
         self._js_published = 0
         # Base samples (complete pose+twist+accel triples)
-        self.base_t: list[int] = []
-        self.base_s: list[BaseState] = []
+        self.base = BaseSampleBuffer(round(p["base_stale_s"] * 1e9))  # the truth, interpolated (base_samples)
         self.base_partial: dict[int, dict] = {}
-        self._slerp_key, self._slerp = None, None  # base_at's rotation axis of the current pair of samples
         self.c = {k: 0 for k in (
             "commands_received", "commands_rejected", "commands_clamped", "commands_late_ignored",
             "deadline_misses", "lockstep_waits", "lockstep_timeouts", "resends", "base_samples",
@@ -360,6 +359,7 @@ class SimNode(Node):
             self.create_subscription(TwistStamped, p["twist_topic"], lambda m: self._on_base(m, "twist"), qos)
             self.create_subscription(AccelStamped, p["accel_topic"], lambda m: self._on_base(m, "accel"), qos)
         self._last_js = None
+        self._ee_pending = False  # tick 0's end-effector pose waits for the base (_publish_tick)
         # Output messages, built once and refilled each step/tick (see _publish_js).
         self._js_msg = JointState()
         self._js_msg.name = self.names
@@ -398,7 +398,7 @@ class SimNode(Node):
     # -- hull sensors --------------------------------------------------------------------------------
     def _sense_ahead(self):
         """Measure every hull-sensor sample whose measurement time the truth now covers (in time order)."""
-        newest = self.base_t[-1]
+        newest = self.base.newest_ns
         for kind, sensor in self.hull_sensors.items():
             while sensor.next_measured_ns() <= newest:
                 sample = sensor.sample(self._truth_at(sensor.next_measured_ns())[0])
@@ -433,22 +433,18 @@ class SimNode(Node):
         return m
 
     def _gnss_msg(self, s):
-        import pymap3d
-
         m = self._NavSatFix()
         m.header.stamp = nu.ns_to_stamp(s.stamp_ns)
         m.header.frame_id = self.p["gnss_frame"]
         m.status.service = 1  # GPS
         if s.fix:
             m.status.status = 2  # STATUS_GBAS_FIX: ground-based augmentation, i.e. RTK
-            lat0, lon0, h0 = self.p["gnss_datum"]
-            lat, lon, h = pymap3d.enu2geodetic(*(float(x) for x in s.position), lat0, lon0, h0)
-            m.latitude, m.longitude, m.altitude = float(lat), float(lon), float(h)
+            m.latitude, m.longitude, m.altitude = enu_to_geodetic(s.position, self.p["gnss_datum"])
         else:
             m.status.status = -1  # STATUS_NO_FIX: the receiver still reports the epoch
             m.latitude = m.longitude = m.altitude = float("nan")
-        for i in range(3):
-            m.position_covariance[4 * i] = float(s.sigma[i]) ** 2
+        for i, var in enumerate(sigma_to_variances(s.sigma)):
+            m.position_covariance[4 * i] = var
         m.position_covariance_type = 2  # COVARIANCE_TYPE_DIAGONAL_KNOWN
         return m
 
@@ -623,10 +619,10 @@ class SimNode(Node):
                 self.c["base_samples_skipped"] += 1
                 self._warn("base", f"base {kind} sample at {stamp * 1e-9:.3f}s skipped: NaN/inf or zero quaternion")
                 return
-            if self.base_t and stamp <= self.base_t[-1]:
+            if self.base.t and stamp <= self.base.t[-1]:
                 self.c["base_samples_skipped"] += 1
                 self._warn("base", f"base {kind} sample at {stamp * 1e-9:.3f}s skipped: stamp not after the newest "
-                           f"({self.base_t[-1] * 1e-9:.3f}s)")
+                           f"({self.base.t[-1] * 1e-9:.3f}s)")
                 return
             part = self.base_partial.setdefault(stamp, {})
             part[kind] = vals
@@ -642,25 +638,13 @@ class SimNode(Node):
         self._pump()
 
     def _add_base(self, stamp, part):
-        x, y, z, qx, qy, qz, qw = part["pose"]
-        nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        qx, qy, qz, qw = qx / nq, qy / nq, qz / nq, qw / nq
-        R = np.array([
-            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-            [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-            [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
-        tw, ac = part["twist"], part["accel"]
-        self.base_t.append(stamp)
-        self.base_s.append(BaseState(p=np.array([x, y, z]), R=R, v_body=np.array(tw[:3]), w_body=np.array(tw[3:]),
-                                     a_body=np.array(ac[:3]), dw_body=np.array(ac[3:])))
+        self.base.add(stamp, base_state_from_fields(part["pose"], part["twist"], part["accel"]))
         self.c["base_samples"] += 1
         self._absent["base"] = False
         if self.hull_sensors:
             self._sense_ahead()
         # Keep ~2 s behind the sim: enough to interpolate, bounded memory.
-        cut = bisect.bisect_left(self.base_t, self.t_ns - 2_000_000_000) - 1
-        if cut > 0:
-            del self.base_t[:cut], self.base_s[:cut]
+        self.base.forget_before(self.t_ns - 2_000_000_000)
 
     def base_at(self, t_ns: int) -> BaseState:
         """Base motion at sim time t: builtin, or interpolated between samples (held still when stale)."""
@@ -672,50 +656,7 @@ class SimNode(Node):
 
     def _truth_at(self, t_ns: int) -> tuple[BaseState, bool]:
         """(the base motion at t from the truth samples, whether it is stale), without side effects."""
-        if not self.base_t:
-            return BaseState(), True
-        stale_ns = round(self.p["base_stale_s"] * 1e9)
-        if t_ns > self.base_t[-1] + stale_ns:
-            return self.base_s[-1].held(), True
-        # Inside a gap of the record longer than the staleness limit: the motion there is unknown, so the base is
-        # held still at the sample before it (flagged), as it is past the record's end, not interpolated across.
-        i = bisect.bisect_right(self.base_t, t_ns)
-        if 0 < i < len(self.base_t) and self.base_t[i] - self.base_t[i - 1] > stale_ns \
-                and t_ns - self.base_t[i - 1] > stale_ns:
-            return self.base_s[i - 1].held(), True
-        return self._interp_base(t_ns), False
-
-    def _interp_base(self, t_ns: int) -> BaseState:
-        """The truth interpolated at t (clamped to the first and newest sample)."""
-        i = bisect.bisect_right(self.base_t, t_ns)
-        if i == 0:
-            return self.base_s[0]
-        if i == len(self.base_t):
-            return self.base_s[-1]
-        t0, t1 = self.base_t[i - 1], self.base_t[i]
-        a, b = self.base_s[i - 1], self.base_s[i]
-        f = (t_ns - t0) / (t1 - t0)
-        # Rotation: interpolate on SO(3) along the relative rotation's axis (exact for constant rate).
-        # The axis depends on the pair of samples only: computed once per pair, not once per physics step.
-        if self._slerp_key != (t0, t1):
-            R_rel = a.R.T @ b.R
-            ang = math.acos(max(-1.0, min(1.0, (np.trace(R_rel) - 1.0) / 2.0)))
-            K = KK = None
-            if ang >= 1e-9:
-                k = np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0], R_rel[1, 0] - R_rel[0, 1]])
-                k /= 2.0 * math.sin(ang)
-                K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-                KK = K @ K
-            self._slerp_key, self._slerp = (t0, t1), (ang, K, KK)
-        ang, K, KK = self._slerp
-        if K is None:
-            R = a.R
-        else:
-            th = f * ang
-            R = a.R @ (_EYE3 + math.sin(th) * K + (1 - math.cos(th)) * KK)
-        lerp = lambda u, w: u + f * (w - u)  # noqa: E731
-        return BaseState(p=lerp(a.p, b.p), R=R, v_body=lerp(a.v_body, b.v_body), w_body=lerp(a.w_body, b.w_body),
-                         a_body=lerp(a.a_body, b.a_body), dw_body=lerp(a.dw_body, b.dw_body))
+        return self.base.at(t_ns)
 
     # -- lockstep ------------------------------------------------------------------------------------
     def _ready(self) -> tuple[bool, bool, bool]:
@@ -723,7 +664,7 @@ class SimNode(Node):
         wait = self.p["lockstep_wait_for_command"]
         cmd_ok = (not wait) or self._absent["cmd"] or (self.t_ns in self.cmd_buf)
         base_ok = (self.builtin is not None or self._absent["base"]
-                   or (bool(self.base_t) and self.base_t[-1] >= self.t_ns + self.tc_ns))
+                   or (bool(self.base.t) and self.base.t[-1] >= self.t_ns + self.tc_ns))
         return cmd_ok, self._interface_ready(wait), base_ok
 
     def _interface_ready(self, wait: bool) -> bool:
@@ -823,6 +764,7 @@ class SimNode(Node):
                     self.path.submit(self.t_ns, cmd)
             if self.iface != "joint_velocity":
                 self._take_interface()
+            self._flush_initial_ee()
             self.advance_tick()
             self._waited = self._waited_base = self._waited_iface = False
             self._wall_progress = self._wall_resend = time.monotonic()
@@ -868,6 +810,7 @@ class SimNode(Node):
         now = time.monotonic()
         if self._rt_wall0 is None:
             self._rt_wall0 = now - self.t_ns * 1e-9
+            self._flush_initial_ee()
         behind = int((now - self._rt_wall0) * 1e9) - self.t_ns
         if behind > 100_000_000:
             self.c["realtime_slips"] += 1
@@ -994,15 +937,12 @@ class SimNode(Node):
         elif initial:
             self._sample_joint_states()
         stamp = nu.ns_to_stamp(self.t_ns)
-        base = self.base_at(self.t_ns)
-        p, R = self.arm.ee_pose_world(base)
-        pose = self._ee_msg
-        pose.header.stamp = stamp
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.tolist()
-        qx, qy, qz, qw = _quat(R)
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = qx, qy, qz, qw
-        self.pub_ee.publish(pose)
+        if initial and self.builtin is None and (not self.base.t or self.base.t[-1] < self.t_ns):
+            # Tick 0 goes out before any base sample (the player answers this very /clock): its end-effector
+            # pose waits for the base at t_0, and goes out before the first physics step (_flush_initial_ee).
+            self._ee_pending = True
+        else:
+            self._publish_ee()
         tm = self._tm_msg
         tm.header.stamp = stamp
         if self.t_ns >= self._next_tm_ns:
@@ -1015,6 +955,24 @@ class SimNode(Node):
         if self.t_ns >= self._next_diag_ns:
             self._publish_diag()
             self._next_diag_ns = self.t_ns + round(self.p["diagnostics_period_s"] * 1e9)
+
+    def _publish_ee(self):
+        """The arm's true end-effector pose in world at the sim time now (the evaluation's topic)."""
+        self._ee_pending = False
+        p, R = self.arm.ee_pose_world(self.base_at(self.t_ns))
+        pose = self._ee_msg
+        pose.header.stamp = nu.ns_to_stamp(self.t_ns)
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.tolist()
+        qx, qy, qz, qw = matrix_quat_xyzw(R)
+        o = pose.pose.orientation
+        o.x, o.y, o.z, o.w = qx, qy, qz, qw
+        self.pub_ee.publish(pose)
+
+    def _flush_initial_ee(self):
+        """Tick 0's end-effector pose, if it waited for the base motion: now, before the first physics step (with
+        the base at t_0 if it came, else as the physics steps get it: held or at rest, flagged stale)."""
+        if self._ee_pending:
+            self._publish_ee()
 
     def diagnostics_values(self) -> dict:
         vals = {"sim_time_s": self.t_ns * 1e-9, "steps": self.steps, "mode": self.p["mode"]}
@@ -1044,30 +1002,10 @@ class SimNode(Node):
                                                   self.diagnostics_values()))
 
 
-_EYE3 = np.eye(3)
-
-
 def nu_diag_type():
     from diagnostic_msgs.msg import DiagnosticArray
 
     return DiagnosticArray
-
-
-def _quat(R):
-    """Rotation matrix -> unit quaternion (x, y, z, w), numerically robust (Shepperd)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return tuple(float(x) for x in q)
 
 
 def main(args=None):

@@ -156,3 +156,20 @@ def test_difference_velocity_over_an_off_grid_interval():
     enc.measure(np.array([0.0]), np.array([0.5]))
     _, v = enc.measure(np.array([0.0006]), np.array([0.5]), dt_s=0.0012)  # 1.2 ms after the sample before
     assert v[0] == pytest.approx(0.5)
+
+
+def test_a_fix_reaches_the_estimator_through_the_navsatfix_as_the_nodes_pass_it():
+    from gen3_sim.sensors import (DATUM, enu_to_geodetic, gnss_as_received, geodetic_to_enu, sigma_to_variances,
+                                  variances_to_sigma)
+
+    g = RtkGnss(GnssSpec(sigma_horizontal=0.01, sigma_vertical=0.02, dropouts=((0.05, 0.15),)), seed=4)
+    base = BaseState(p=np.array([12.3, -4.5, 0.7]), R=rpy_matrix((0.1, -0.05, 0.3)))
+    s = g.sample(base)
+    pos, sigma = gnss_as_received(s, DATUM, DATUM)
+    # the sim's conversion, then the estimator node's: the same numbers, within 1e-9 m of the antenna's position
+    assert np.array_equal(pos, geodetic_to_enu(*enu_to_geodetic(s.position, DATUM), DATUM))
+    assert np.allclose(pos, s.position, atol=1e-9, rtol=0)
+    assert np.array_equal(sigma, variances_to_sigma(sigma_to_variances(s.sigma)))
+    assert np.allclose(sigma, [0.01, 0.01, 0.02], rtol=1e-15)
+    pos, sigma = gnss_as_received(g.sample(base))  # in the dropout: no position, the receiver's sigma
+    assert pos is None and sigma.shape == (3,)

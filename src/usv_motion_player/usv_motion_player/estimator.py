@@ -92,6 +92,14 @@ class Estimate:
     dw_body: np.ndarray
 
 
+def rotation_quat_xyzw(R) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of an estimate's attitude, as the estimator node publishes it (and the
+    closed loop without ROS hands it to the controller: the same numbers)."""
+    q = pin.Quaternion(np.asarray(R, dtype=float))
+    q.normalize()
+    return float(q.x), float(q.y), float(q.z), float(q.w)
+
+
 class UsvStateEstimator:
     """Feed ``imu(stamp_ns, gyro, accel)`` and ``gnss(stamp_ns, position_world, sigma)`` in stamp order."""
 
@@ -345,4 +353,4 @@ class UsvStateEstimator:
         return self.stats["nis_sum"] / n if n else float("nan")
 
 
-__all__ = ["EstimatorParams", "UsvStateEstimator", "Estimate", "rpy_to_matrix"]
+__all__ = ["EstimatorParams", "UsvStateEstimator", "Estimate", "rpy_to_matrix", "rotation_quat_xyzw"]

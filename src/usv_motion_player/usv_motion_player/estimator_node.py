@@ -28,9 +28,9 @@ from sensor_msgs.msg import Imu, NavSatFix
 
 from gen3_sim.node_utils import (ERROR, OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
                                  one_of, positive, reliable_qos, run_node, stamp_to_ns)
-from gen3_sim.sensors import DATUM
+from gen3_sim.sensors import DATUM, geodetic_to_enu, variances_to_sigma
 
-from .estimator import EstimatorParams, UsvStateEstimator
+from .estimator import EstimatorParams, UsvStateEstimator, rotation_quat_xyzw
 
 NODE_NAME = "usv_state_estimator"
 _E = EstimatorParams()
@@ -212,8 +212,6 @@ class EstimatorNode(Node):
                     self.get_logger().error(self.rate_error)
 
     def _on_gnss(self, msg):
-        import pymap3d
-
         ns = stamp_to_ns(msg.header.stamp)
         self.c["gnss_received"] += 1
         if ns <= self.gnss_last_ns:
@@ -232,11 +230,9 @@ class EstimatorNode(Node):
                 self._warn("gnan", f"{self.p['gnss_topic']}: fix at {ns * 1e-9:.3f} s skipped: NaN position")
                 pos = None
             else:
-                lat0, lon0, h0 = self.p["gnss_datum"]
-                pos = np.array(pymap3d.geodetic2enu(*lla, lat0, lon0, h0), dtype=float)
+                pos = geodetic_to_enu(*lla, self.p["gnss_datum"])
         cov = msg.position_covariance
-        sigma = (np.sqrt(np.maximum([cov[0], cov[4], cov[8]], 0.0))
-                 if msg.position_covariance_type > 0 else None)
+        sigma = variances_to_sigma((cov[0], cov[4], cov[8])) if msg.position_covariance_type > 0 else None
         self.gnss_buf.append((ns, pos, sigma))
         self.gnss_max_ns = max(self.gnss_max_ns, ns)
         self._process()
@@ -277,7 +273,7 @@ class EstimatorNode(Node):
         pose.header.stamp = tw.header.stamp = ac.header.stamp = st
         pp, o = pose.pose.position, pose.pose.orientation
         pp.x, pp.y, pp.z = (float(x) for x in e.p)
-        o.x, o.y, o.z, o.w = _quat_xyzw(e.R)
+        o.x, o.y, o.z, o.w = rotation_quat_xyzw(e.R)
         _vec6(tw.twist, e.v_body, e.w_body)
         _vec6(ac.accel, e.a_body, e.dw_body)
         self.pub_pose.publish(pose)
@@ -309,14 +305,6 @@ class EstimatorNode(Node):
         else:
             level, text = OK, "estimating"
         self.pub_diag.publish(diagnostic_array(stamp, NODE_NAME, self.p["imu_topic"], level, text, vals))
-
-
-def _quat_xyzw(R):
-    import pinocchio as pin
-
-    q = pin.Quaternion(R)
-    q.normalize()
-    return float(q.x), float(q.y), float(q.z), float(q.w)
 
 
 def _vec6(m, lin, ang):

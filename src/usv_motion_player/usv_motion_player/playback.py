@@ -146,6 +146,22 @@ class Schedule:
         return out
 
 
+def sim_truth(track: BaseMotionTrack, start_offset: float = 0.0, until_ns: int | None = None,
+              stale_ns: int = 200_000_000):
+    """The truth as sim_node holds it in lockstep: the player's base samples up to ``until_ns`` (a Schedule's
+    stamps and values, as the player publishes them on /usv/truth/*) built into BaseStates as the sim builds them
+    from the messages (gen3_sim.base_samples). ``stale_ns``: the sim's base_stale_s. For the closed loop without
+    ROS: the base it gives the arm and the hull sensors is then the sim's, bit for bit."""
+    from gen3_sim.base_samples import BaseSampleBuffer, base_state_from_fields
+
+    sch = Schedule(track, start_offset)
+    buf = BaseSampleBuffer(stale_ns)
+    items = sch.emit_until(until_ns if until_ns is not None else int(sch.seg_ns[-1]))
+    for s in items:
+        buf.add(s.stamp_ns, base_state_from_fields((*s.p, *s.quat), (*s.v_body, *s.w_body), (*s.a_body, *s.dw_body)))
+    return buf
+
+
 def gaps(track: BaseMotionTrack, longer_than_s: float) -> list[tuple[float, float]]:
     """(start, end) of every interval between consecutive usable samples longer than ``longer_than_s`` [s, bag
     time from the first sample]: where a bag (or its skipped NaN samples) leaves the motion unknown."""
@@ -165,4 +181,4 @@ def finite(x) -> bool:
     return bool(np.all(np.isfinite(x)))
 
 
-__all__ = ["Schedule", "BaseSample", "PassThrough", "restamp_cdr", "gaps"]
+__all__ = ["Schedule", "BaseSample", "PassThrough", "restamp_cdr", "gaps", "sim_truth"]
