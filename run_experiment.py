@@ -738,6 +738,7 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "command_latency_ms_p50": last_diag(rec, "sim_node", "command_latency_ms_p50"),
         "command_latency_ms_p99": last_diag(rec, "sim_node", "command_latency_ms_p99"),
         "command_interface": run.command_interface,
+        "baseline_gains": baseline_gains(run),
         "time_constant_error_pct": m["time_constant_error_pct"],
         # what the controllers saw of the vessel against the truth, and the joint-velocity noise the world applied
         "base_estimate_rms_position_cm": base_err["position_cm"],
@@ -761,6 +762,17 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "recording": result["recording"],
     }
     return row
+
+
+def baseline_gains(run: Run) -> dict | None:
+    """The gains the run's IK or DLS ran with (its node's table, config, the world), for the summary."""
+    from experiment import world_loop
+
+    keys = {"ik": ("ik_gain_pos", "ik_gain_rot", "ik_rate_limited"), "dls": ("dls_gain",)}.get(run.controller)
+    if keys is None:
+        return None
+    v = world_loop.controller_values(run.world_def, run.controller, node=run.controller_node)
+    return {k: v[k] for k in keys}
 
 
 def task_reference_params(run: Run):

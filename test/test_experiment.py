@@ -19,7 +19,8 @@ SCRIPT = [sys.executable, str(ROOT / "run_experiment.py")]
 KEYS = ["scenario", "controller", "duration_s", "mean_position_error_cm", "rms_position_error_cm",
         "max_position_error_cm", "mean_attitude_error_deg", "rms_attitude_error_deg", "max_attitude_error_deg",
         "mpc_solve_ms_p50", "mpc_solve_ms_p99", "deadline_misses", "time_constant_error_pct", "prediction_nrmse",
-        "wall_s", "realtime_factor"]
+        "wall_s", "realtime_factor", "mean_tilt_error_deg", "published_reference_offset_position_cm",
+        "baseline_gains"]
 # Figures that depend on the wall clock, not on the simulation.
 WALL_KEYS = {"wall_s", "realtime_factor", "cpu_s_per_sim_s", "mpc_solve_ms_p50", "mpc_solve_ms_p99", "recording"}
 
@@ -80,7 +81,9 @@ def test_the_loop_runs_through_the_robots_command_interfaces(tmp_path, interface
 
 
 def test_lockstep_runs_are_deterministic(tmp_path):
-    a, _ = _run_in_process(tmp_path, "dls", duration="2", name="a")
+    a, out = _run_in_process(tmp_path, "dls", duration="2", name="a")
+    assert a[0]["baseline_gains"] == {"dls_gain": 15.0}
+    assert "DLS + velocity feed-forward (MoveIt-Servo-like): gains K 15 /s" in (out / "summary.md").read_text()
     b, _ = _run_in_process(tmp_path, "dls", duration="2", name="b")
     strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS} for r in rows]  # noqa: E731
     assert strip(a) == strip(b)

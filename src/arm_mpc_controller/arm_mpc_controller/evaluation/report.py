@@ -15,7 +15,7 @@ CONTROLLER_ORDER = ["ik", "dls", "mpc_fixed_tm", "mpc", "mpc_true_tm", "oracle"]
 LABELS = {
     "ik": "IK (Jacobian transpose, the paper's baseline)",
     "dls": "DLS + velocity feed-forward (MoveIt-Servo-like)",
-    "mpc": "MPC (observer T_m + AR predictor)",
+    "mpc": "MPC (observer T_m, predicted base motion)",
     "mpc_fixed_tm": "MPC, nominal T_m (observer off)",
     "mpc_true_tm": "MPC told the true T_m (not realisable)",
     "oracle": "MPC told the true future (not realisable)",
@@ -85,7 +85,7 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     lines += ["", "Tilt error: the plate normal's angle from vertical in C_h (roll and pitch: what the paper's Fig. 3 "
               "shows and its attitude figures measure); attitude error: the full angle between the plate's and the "
               "reference's orientation (yaw included).", ""]
-    lines += [*floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs)]
+    lines += [*gain_lines(runs), *floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs)]
     return "\n".join(lines) + "\n"
 
 
@@ -109,6 +109,18 @@ def timing_lines(runs: list[dict]) -> list[str]:
     if ifaces:
         out += [f"Command interface: {', '.join(ifaces)} (the controller drives the arm through it).", ""]
     return out
+
+
+def gain_lines(runs: list[dict]) -> list[str]:
+    """The baselines' gains (bench/ik_gain.py's choice for the world, unless the run changed them)."""
+    out = []
+    for c, fmt in (("ik", lambda g: f"K_pos {g['ik_gain_pos']:g}, K_rot {g['ik_gain_rot']:g}"
+                   + (", with the Δu rate limit" if g.get("ik_rate_limited") else ", no Δu limit (the paper's)")),
+                   ("dls", lambda g: f"K {g['dls_gain']:g} /s")):
+        gains = [r["baseline_gains"] for r in runs if r["controller"] == c and r.get("baseline_gains")]
+        if gains:
+            out.append(f"- {LABELS[c]}: gains {'; '.join(dict.fromkeys(fmt(g) for g in gains))}")
+    return out + ([""] if out else [])
 
 
 def floor_lines(runs: list[dict], scenarios: list[str]) -> list[str]:
