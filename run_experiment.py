@@ -636,6 +636,9 @@ def parse_args(argv=None):
     ap.add_argument("--warmup", type=float, default=5.0, help="sim seconds left out of the metrics (default 5)")
     ap.add_argument("--domain-base", type=int, default=None, help="first ROS domain id (default from the PID)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--no-visualization", action="store_true",
+                    help="leave /tf, /robot_description and the markers out of the recordings (saves a few seconds "
+                         "per run)")
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error(f"--duration must be > 0 seconds, got {args.duration}")
@@ -764,6 +767,33 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
     return row
 
 
+def visualization_args(world, controller: str = "mpc", sim_overrides: dict | None = None) -> dict:
+    """experiment.visualization.add_visualization's arguments for a run in ``world``: the sim's base offset, plate
+    and staleness, and the task."""
+    from arm_mpc_controller.controller_node import reference_from_params
+    from experiment import world_loop
+
+    cfg = {**world_loop.sim_values(world), **(sim_overrides or {})}
+    return {"task": reference_from_params(world_loop.controller_values(world, controller)),
+            "base_offset_xyz": tuple(cfg["base_offset_xyz"]), "base_offset_rpy": tuple(cfg["base_offset_rpy"]),
+            # the plate the sim carries; a viewer's 15 cm disc where the world has none
+            "plate_radius": float(cfg.get("payload_radius", 0.0)) or 0.15,
+            "base_stale_s": float(cfg.get("base_stale_s", 0.2))}
+
+
+def add_run_visualization(run: Run, result: dict) -> None:
+    """/tf, /robot_description and the markers into the run's recording (experiment/visualization.py)."""
+    from experiment.visualization import add_visualization
+    from usv_motion_player.bag_io import BagError
+
+    try:
+        add_visualization(Path(result["recording"]).parent,
+                          **visualization_args(run.world_def, run.controller,
+                                               run_overrides(run)["sim_node"]["ros__parameters"]))
+    except BagError as e:
+        print(f"run_experiment: {run.name}: no visualization added ({e})", file=sys.stderr)
+
+
 def baseline_gains(run: Run) -> dict | None:
     """The gains the run's IK or DLS ran with (its node's table, config, the world), for the summary."""
     from experiment import world_loop
@@ -828,6 +858,8 @@ def main(argv=None) -> int:
             result = execute_run(run, args.in_process, args.quiet)
             if result["fault"]:
                 faults.append(f"{run.name}: {result['fault']} (recording kept: {result['recording']})")
+            elif not args.no_visualization:
+                add_run_visualization(run, result)
             try:
                 rows.append(evaluate(run, result, args.warmup))
                 from arm_mpc_controller.evaluation.metrics import read_recording

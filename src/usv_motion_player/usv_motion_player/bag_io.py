@@ -174,13 +174,15 @@ class BagWriter:
         self._t1: int | None = None
         self.compression = compression
 
-    def add_topic(self, topic: str, type_name: str, durability: str = "volatile") -> None:
-        """Register a topic; durability is the offered QoS written into its metadata (what a replay offers)."""
+    def add_topic(self, topic: str, type_name: str, durability: str = "volatile", definition: str | None = None) -> None:
+        """Register a topic; durability is the offered QoS written into its metadata (what a replay offers);
+        definition: the ros2msg schema text, for a type whose interface package is not installed."""
         if topic in self._channels:
             return
         short = short_type(type_name)
         schema_id = self._writer.register_schema(
-            name=full_type(short), encoding="ros2msg", data=message_definition(short).encode()
+            name=full_type(short), encoding="ros2msg",
+            data=(definition if definition is not None else message_definition(short)).encode()
         )
         self._qos[topic] = {**DEFAULT_QOS, "durability": durability}
         qos_yaml = yaml.safe_dump([self._qos[topic]], sort_keys=False)
