@@ -9,7 +9,8 @@ sim's base offset, static) → every link (forward kinematics of the measured jo
 as robot_state_publisher does on a robot). Markers: the deck, the plate, the reference plate as a ghost and the
 reference circle (the task's, as the evaluation scores it), and the true and estimated vessel frames where they
 differ. /viz/tracking_error (geometry_msgs/Vector3Stamped) carries per tick x = position error [cm], y = tilt [deg],
-z = attitude error [deg], the evaluation's own figures, for the layout's plots. The recording is rewritten in place
+z = attitude error [deg], the evaluation's own figures, and /viz/solve_time_ms the controller's solve time from
+its diagnostics (x mean, y max, z p99), for the layout's plots (docs/foxglove_layout.json). The recording is rewritten in place
 with every message it had, in log-time order; adding to a recording that has them already replaces them.
 """
 from __future__ import annotations
@@ -22,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-VIZ_TOPICS = ("/robot_description", "/tf", "/tf_static", "/viz/markers", "/viz/tracking_error")
+VIZ_TOPICS = ("/robot_description", "/tf", "/tf_static", "/viz/markers", "/viz/tracking_error", "/viz/solve_time_ms")
+CONTROLLER_NODES = ("mpc_node", "ik_node", "dls_node")
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 JOINT_TOPICS = ("/joint_states/control_rate", "/joint_states")
 
@@ -173,6 +175,25 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
         m.vector.x, m.vector.y, m.vector.z = 100.0 * float(p), float(np.degrees(ti)), float(np.degrees(a))
         added.append((t_ns, "/viz/tracking_error", serialize_message(m)))
     counts["/viz/tracking_error"] = int(te.size)
+    # the controller's solve time from its diagnostics (strings there), as numbers a plot can take: x = mean,
+    # y = max over the diagnostics period, z = the running p99 [ms]
+    n_solve = 0
+    for node, entries in rec.diagnostics.items():
+        if node.split("/")[-1] not in CONTROLLER_NODES:
+            continue
+        for t, kv in entries:
+            try:
+                vals = [float(kv[k]) for k in ("solve_time_ms_mean", "solve_time_ms_max", "solve_time_p99_ms")]
+            except (KeyError, ValueError):
+                continue
+            m = Vector3Stamped()
+            t_ns = int(round(t * 1e9))
+            m.header.stamp.sec, m.header.stamp.nanosec = t_ns // 1_000_000_000, t_ns % 1_000_000_000
+            m.header.frame_id = node
+            m.vector.x, m.vector.y, m.vector.z = vals
+            added.append((t_ns, "/viz/solve_time_ms", serialize_message(m)))
+            n_solve += 1
+    counts["/viz/solve_time_ms"] = n_solve
     added.sort(key=lambda a: a[0])
 
     tmp_root = src.parent / ".viz_tmp"
@@ -187,6 +208,7 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
     writer.add_topic("/tf", TF_TYPE, definition=tf_message_definition())
     writer.add_topic("/viz/markers", types["/viz/markers"])
     writer.add_topic("/viz/tracking_error", types["/viz/tracking_error"])
+    writer.add_topic("/viz/solve_time_ms", types["/viz/tracking_error"])
     old = ((t, topic, typ, data) for topic, typ, t, data in reader.raw_messages()
            if topic not in VIZ_TOPICS)
     new = ((t, topic, None, data) for t, topic, data in added)

@@ -137,3 +137,35 @@ def test_bad_recordings_get_one_line_and_exit_2(tmp_path):
                        capture_output=True, text=True, timeout=120)
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert p.returncode == 2 and len(lines) == 1 and "nothing" in lines[0], p.stderr[-800:]
+
+
+def test_the_foxglove_layout_shows_topics_a_recording_has(run_dir):
+    """docs/foxglove_layout.json: valid JSON, its 3D panel on world with the URDF layer, and every topic its plots
+    read is in a run's recording (the controller's status topic: one of the three nodes')."""
+    import json
+
+    from experiment.visualization import add_visualization
+    from experiment.world import load_world
+    from usv_motion_player.bag_io import open_bag
+
+    layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+    cfg = layout["configById"]
+    three_d = next(v for k, v in cfg.items() if k.startswith("3D!"))
+    assert three_d["followTf"] == "world"
+    assert any(la.get("topic") == "/robot_description" for la in three_d["layers"].values())
+    if "/tf" not in open_bag(run_dir / "recording").topics:
+        add_visualization(run_dir / "recording", **run_experiment.visualization_args(load_world("ideal"), "dls"))
+    topics = set(open_bag(run_dir / "recording").topics)
+    wanted = {p["value"].split(".")[0] for k, v in cfg.items() if k.startswith("Plot!") for p in v["paths"]}
+    status = {t for t in wanted if t.endswith("/status")}
+    assert wanted - status <= topics and status & topics, (wanted - topics)
+    panels = set()
+
+    def walk(node):
+        if isinstance(node, str):
+            panels.add(node)
+        else:
+            walk(node["first"])
+            walk(node["second"])
+    walk(layout["layout"])
+    assert panels == set(cfg)
