@@ -65,6 +65,10 @@ sim_node:
     duration_s: 0.0
     # at duration_s, wall seconds to wait until every reader acknowledged every message before exiting (a lagging reader's lost samples are re-sent only with a heartbeat)
     final_ack_timeout_s: 10.0
+    # publish the live view for Foxglove / RViz: /robot_description, /viz/markers and /tf where tf2_msgs is installed
+    visualization: false
+    # rate of the live view's /tf and markers [Hz]
+    visualization_rate_hz: 20.0
     # sim seconds between /diagnostics
     diagnostics_period_s: 1.0
     # minimum wall seconds between two warnings of the same kind

@@ -198,6 +198,9 @@ PARAMS: dict[str, nu.Param] = {
     "final_ack_timeout_s": P(10.0, "at duration_s, wall seconds to wait until every reader acknowledged every "
                                    "message before exiting (a reader that lagged gets its lost samples re-sent "
                                    "only with a reliability heartbeat, seconds later)", nu.non_negative),
+    "visualization": P(False, "publish the live view for Foxglove / RViz: /robot_description, /viz/markers and, "
+                              "where tf2_msgs is installed, /tf and /tf_static (viz_publisher.py)"),
+    "visualization_rate_hz": P(20.0, "rate of the live view's /tf and markers [Hz]", nu.positive),
     "diagnostics_period_s": P(1.0, "sim seconds between /diagnostics", nu.positive),
     "log_throttle_s": P(2.0, "minimum wall seconds between two warnings of the same kind", nu.positive),
     "pose_topic": P("/usv/truth/pose", "the vessel's true pose (PoseStamped, world): the simulation's ground "
@@ -326,6 +329,12 @@ class SimNode(Node):
         self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], eval_qos)
         self.pub_diag = self.create_publisher(nu_diag_type(), p["diagnostics_topic"], qos)
         self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos)
+        self.viz = None
+        if p["visualization"]:
+            from .viz_publisher import LiveVisualization
+
+            self.viz = LiveVisualization(self, self.model, p["base_offset_xyz"], p["base_offset_rpy"],
+                                         p["payload_radius"] or 0.15, p["visualization_rate_hz"])
         self.create_subscription(JointState, p["command_topic"], self._on_command, qos)
         if self.iface == "forward_velocity":
             from std_msgs.msg import Float64MultiArray
@@ -959,7 +968,8 @@ class SimNode(Node):
     def _publish_ee(self):
         """The arm's true end-effector pose in world at the sim time now (the evaluation's topic)."""
         self._ee_pending = False
-        p, R = self.arm.ee_pose_world(self.base_at(self.t_ns))
+        base = self.base_at(self.t_ns)
+        p, R = self.arm.ee_pose_world(base)
         pose = self._ee_msg
         pose.header.stamp = nu.ns_to_stamp(self.t_ns)
         pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.tolist()
@@ -967,6 +977,8 @@ class SimNode(Node):
         o = pose.pose.orientation
         o.x, o.y, o.z, o.w = qx, qy, qz, qw
         self.pub_ee.publish(pose)
+        if self.viz is not None:
+            self.viz.publish(self.t_ns, self.arm.q, base)
 
     def _flush_initial_ee(self):
         """Tick 0's end-effector pose, if it waited for the base motion: now, before the first physics step (with

@@ -307,3 +307,30 @@ def test_lockstep_ignores_the_real_time_joint_state_clock():
     ta, tb = _trajectory(a[2]), _trajectory(b[2])
     assert np.array_equal(ta, tb) and list(ta[:, 0]) == [k * 1_000_000 for k in range(101)]
     assert b[3]["joint_state_samples_dropped"] == 0
+
+
+def test_the_live_view_publishes_the_robot_description_and_the_scene():
+    """visualization: true: /robot_description (latched, a URDF with visuals) and /viz/markers at its rate (the
+    deck in usv, the plate on end_effector_link); /tf needs tf2_msgs, which these wheels lack (then one warning)."""
+    import xml.etree.ElementTree as ET
+
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    sim = SimNode({"base_motion_source": "builtin", "duration_s": 0.3, "visualization": True,
+                   "visualization_rate_hz": 50.0})
+    dummy = Dummy(sim.names)
+    got = {"desc": [], "markers": []}
+    dummy.node.create_subscription(String, "/robot_description", lambda m: got["desc"].append(m.data),
+                                   nu.reliable_qos(transient_local=True))
+    dummy.node.create_subscription(MarkerArray, "/viz/markers", lambda m: got["markers"].append(m), nu.reliable_qos())
+    try:
+        assert spin([sim, dummy.node], lambda: sim.done and len(got["markers"]) >= 10 and got["desc"])
+    finally:
+        sim.destroy_node()
+        dummy.node.destroy_node()
+    links = ET.fromstring(got["desc"][0]).findall("link")
+    assert sum(1 for ln in links if ln.find("visual") is not None) >= 7
+    ns = {(m.ns, m.header.frame_id) for m in got["markers"][-1].markers}
+    assert {("deck", "usv"), ("plate", "end_effector_link")} <= ns
+    assert 10 <= len(got["markers"]) <= 17  # 50 Hz over 0.3 s of sim time
