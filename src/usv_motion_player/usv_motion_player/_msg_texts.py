@@ -4,7 +4,7 @@ rosbag2 stores each channel's schema as the full definition text of the type and
 `ros2msg` format (sections separated by a line of 80 "=" and `MSG: pkg/Type`). The rclpy wheels give the message
 classes but tools must not depend on a ROS share/ tree being present, so the texts are kept here, copied unchanged
 from the Jazzy interface packages (common_interfaces 5.3.6, rcl_interfaces 2.0.3). Generated once; see
-test_msg_defs.py, which checks them against the installed .msg files and the mcap_ros2 decoder.
+test_bag_io.py, which checks them against the installed .msg files and the mcap_ros2 decoder.
 """
 
 # fmt: off

@@ -219,7 +219,7 @@ accelerometer 60 µg/√Hz + bias σ 0.01 m/s², attitude output noise 0.03° (r
 
 Computed from the bag files themselves (`/usv/pose`) by `make_bags.bag_statistics`; std and 2σ amplitude
 (= 2·std, the significant amplitude) of heave, roll and pitch, and the peak period of each (Welch PSD, in the
-encounter-frequency domain). `test_bags.py` recomputes them and checks this table and the design ranges
+encounter-frequency domain). `src/usv_motion_player/test/test_motion.py` recomputes them and checks this table and the design ranges
 (SS1: Hs ≤ 0.1 m, Tp 1–2.5 s, heave a few cm, roll/pitch 1–2°; SS3: Hs 0.5–1.25 m, Tp 4–7.5 s, heave a few
 tenths of a metre, roll/pitch several degrees).
 

@@ -20,8 +20,8 @@ RAOs (per metre of wave amplitude):
   0.023 B/T - 0.043 L/100 (IMO 2008 IS Code, 2.3.4). Phase lag atan2(2 zeta r, 1 - r^2).
 - surge, sway: a body short compared with the wave follows the water particles (Froude-Krylov long-wave limit):
   a e^{-kT} |cos beta| (surge), a e^{-kT} |sin beta| (sway), attenuated by sinc(kL cos(beta)/2) over the length.
-- yaw: a small heuristic response, yaw_factor * k |sin(2 beta)|/2 * a * sinc(kL cos(beta)/2); the brief asks only
-  for "small" yaw, and no closed form exists for it.
+- yaw: a small heuristic response, yaw_factor * k |sin(2 beta)|/2 * a * sinc(kL cos(beta)/2); a small boat's yaw in
+  waves is small, and no closed form exists for it.
 
 Frames: the `world` frame moves with the vessel's mean forward motion (seakeeping frame): the pose is the
 oscillation about the mean, so the bag has no drift and C_h of the paper is `world`. Body frame `usv`:
