@@ -826,14 +826,14 @@ def plant_figures(run: Run) -> dict:
 
 
 def controller_u_max(run: Run) -> list[float]:
-    """The joint velocity limits the run's controller was given (its world's, else config/arm_mpc_controller.yaml)."""
-    import yaml
+    """The joint velocity limits the run's controller was given (its table, config/arm_mpc_controller.yaml, the
+    world, the run)."""
+    from experiment import world_loop
 
     given = run_overrides(run)[run.controller_node]["ros__parameters"].get("u_max")
     if given is not None:
         return given
-    doc = yaml.safe_load((CONFIG / "arm_mpc_controller.yaml").read_text()) or {}
-    return doc[run.controller_node]["ros__parameters"]["u_max"]
+    return world_loop.controller_values(run.world_def, run.controller, node=run.controller_node)["u_max"]
 
 
 def _terminate(signum, _frame):

@@ -308,7 +308,9 @@ def test_bad_params_file_exits_2_with_one_line(tmp_path):
     assert len(lines) == 1 and "N_p" in lines[0] and str(bad) in lines[0]
 
 
-def test_config_yaml_matches_the_parameter_tables():
+def test_config_yaml_has_one_entry_per_node_of_known_parameters():
+    """config/arm_mpc_controller.yaml: one entry per executable, every key a parameter of the table with a valid
+    value (the defaults live in the table: docs/parameters.md)."""
     import yaml
 
     from gen3_sim.node_utils import check_params_file
@@ -316,13 +318,12 @@ def test_config_yaml_matches_the_parameter_tables():
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     path = os.path.join(root, "config", "arm_mpc_controller.yaml")
     doc = yaml.safe_load(open(path))
-    for node in ("mpc_node", "ik_node", "dls_node"):
+    assert set(doc) == {"mpc_node", "ik_node", "dls_node"}
+    for node in doc:
         spec = spec_for(node)
-        check_params_file(path, node, spec)  # types and checks
-        values = doc[node]["ros__parameters"]
-        assert set(values) == set(spec)
-        for k, p in spec.items():
-            assert values[k] == (list(p.default) if isinstance(p.default, tuple) else p.default), (node, k)
+        values = check_params_file(path, node, spec)  # types and checks
+        assert set(values) <= set(spec)
+        assert values["controller"] == spec["controller"].default
 
 
 # -- real time: the node's own timer, joint states as a robot gives them --------------------------------------
