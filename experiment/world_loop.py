@@ -76,30 +76,6 @@ def _closed_loop():
     return closed_loop
 
 
-@dataclass
-class BaseSamples:
-    """Base motion as the controller receives it: stamps in sim time [s], usv pose in world, body twist/accel
-    (arm_mpc_controller.evaluation.closed_loop.BaseFeed's fields)."""
-
-    t: np.ndarray
-    p: np.ndarray
-    quat: np.ndarray     # xyzw
-    v_body: np.ndarray
-    w_body: np.ndarray
-    a_body: np.ndarray
-
-    @classmethod
-    def of_track(cls, track, start_offset_s: float = 0.0) -> "BaseSamples":
-        """The truth as the player relays it: its samples, re-stamped to sim time as it stamps them (ns)."""
-        from usv_motion_player.playback import Schedule
-
-        sch = Schedule(track, start_offset_s)
-        i0 = int(sch.seg_idx[0])  # the segment played (the whole bag from offset 0: its arrays themselves)
-        cut = (lambda a: a) if i0 == 0 else (lambda a: a[i0:])
-        return cls(sch.seg_ns * 1e-9, cut(track.p), cut(track.quat), cut(track.v_body), cut(track.w_body),
-                   cut(track.a_body))
-
-
 def hull_sensors(sim: dict, gnss_dropouts=()):
     """The hull IMU and RTK receiver of sim_node's parameters (None for one that is disabled)."""
     from gen3_sim.sensors import hull_sensors_from_params
@@ -112,7 +88,7 @@ def hull_sensors(sim: dict, gnss_dropouts=()):
 
 
 def estimated_base(track, world, seed: int = 1, duration_s: float | None = None, *, initial_rpy=None,
-                   gnss_enabled: bool | None = None, gnss_dropouts=()) -> tuple[BaseSamples, dict]:
+                   gnss_enabled: bool | None = None, gnss_dropouts=()) -> tuple[object, dict]:
     """The estimator's output on the world's hull sensors measuring the bag's truth (sim time = bag time).
 
     Returns the samples and the estimator's counters. gnss_enabled False: the IMU alone; gnss_dropouts:
@@ -154,7 +130,7 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
                      ("w_body", o.w_body), ("a_body", o.a_body)):
             cols[k].append(v)
     arr = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
-    return BaseSamples(**arr), dict(est.stats)
+    return _closed_loop().BaseFeed(**arr), dict(est.stats)
 
 
 def estimator_values(world) -> dict:
@@ -172,7 +148,7 @@ class WorldInputs:
     world: object
     seed: int
     sim: dict                 # sim_node's parameters
-    base: BaseSamples         # what the controller is given
+    base: object              # what the controller is given (closed_loop.BaseFeed)
     sim_kwargs: dict
 
     def command_path(self):
@@ -208,7 +184,7 @@ def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -
     if world.estimator:
         base, _ = estimated_base(track, world, seed, duration_s)
     else:
-        base = BaseSamples.of_track(track)
+        base = _closed_loop().BaseFeed.of_track(track)
     return WorldInputs(world, seed, sim, base, plant_kwargs(sim))
 
 

@@ -39,6 +39,18 @@ class BaseFeed:
     w_body: np.ndarray
     a_body: np.ndarray
 
+    @classmethod
+    def of_track(cls, track, start_offset_s: float = 0.0) -> "BaseFeed":
+        """The truth as the player relays it: its samples, re-stamped to sim time as it stamps them (ns)."""
+        from usv_motion_player.playback import Schedule
+
+        sch = Schedule(track, start_offset_s)
+        ix = sch.seg_idx
+        whole = ix.size == track.t.size and np.array_equal(ix, np.arange(ix.size))
+        take = (lambda a: a) if whole else (lambda a: a[ix])  # the whole bag: its arrays themselves, no copy
+        return cls(sch.seg_ns * 1e-9, take(track.p), take(track.quat), take(track.v_body), take(track.w_body),
+                   take(track.a_body))
+
 
 @dataclass
 class ClosedLoopResult:
@@ -83,7 +95,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     states (quantisation, differenced velocity, noise); None: the arm's own measure().
     true_tm_period_s: how often mpc_true_tm's true T_m is refreshed (the sim node's true_time_constants_period_s).
     base_samples: what the controller is given as base motion (arrays t [sim time], p, quat, v_body, w_body,
-    a_body: an estimator's output, experiment.world_loop.BaseSamples); None: the bag's truth, as the player relays
+    a_body: an estimator's output, BaseFeed, e.g. experiment.world_loop.estimated_base's); None: the bag's truth, as the player relays
     it. The arm, the oracle and the errors always use the truth, as the sim holds it (truth_samples; base_stale_s:
     the sim's). Times as the nodes have them: integer ns, a node's seconds ns * 1e-9, the evaluation's ns / 1e9.
     samples: a list that gets every joint state as (t, measured q, measured q̇, command stamped t_k) and, at each
@@ -124,13 +136,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     tm_period_ns = int(round(true_tm_period_s * 1e9))
     # The truth as the sim holds it, to a second past the end (the player's duration_s is the run's + 1 s).
     truth = truth_samples(track, start_offset_s, n_ticks * t_c + 1.0, base_stale_s)
-    if base_samples is None:  # the truth as the player relays it: its samples, its stamps
-        sch = Schedule(track, start_offset_s)
-        ix = sch.seg_idx
-        fed = BaseFeed(sch.seg_ns * 1e-9, track.p[ix], track.quat[ix], track.v_body[ix], track.w_body[ix],
-                       track.a_body[ix])
-    else:
-        fed = base_samples
+    fed = BaseFeed.of_track(track, start_offset_s) if base_samples is None else base_samples
     stamps = np.asarray(fed.t)  # sim time of each sample [s]
     i_next = int(np.searchsorted(stamps, -1e-12))  # first sample at or after sim time 0
 
