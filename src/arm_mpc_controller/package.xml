@@ -12,8 +12,15 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-osqp</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- PyPI-only dependencies (no rosdep key): installed from requirements.txt -->
+  <exec_depend>python3-mcap</exec_depend>
   <exec_depend>gen3_sim</exec_depend>
   <exec_depend>uncertainty_observer</exec_depend>
   <exec_depend>usv_motion_player</exec_depend>

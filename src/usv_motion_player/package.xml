@@ -17,6 +17,12 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- PyPI-only dependencies (no rosdep key): installed from requirements.txt -->
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-mcap-ros2-support</exec_depend>
+  <exec_depend>python3-filterpy</exec_depend>
   <exec_depend>gen3_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
