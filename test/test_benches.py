@@ -133,3 +133,33 @@ def test_input_rates_bench_runs_a_sparse_log():
     rows = run_bench("input_rates.py", "--duration", "2", "--rates", "20", "--kinds", "odometry", "--nan-pct", "5")
     assert len(rows) == 1 and rows[0]["exit"] == 0 and rows[0]["base_wait_timeouts"] == 0
     assert rows[0]["samples_skipped"] > 0  # the NaN samples were skipped, not used
+
+
+def test_render_run_draws_two_runs_side_by_side_as_a_gif_and_refuses_a_missing_dir_in_one_line(tmp_path):
+    from PIL import Image
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    domain = (int(env.get("ROS_DOMAIN_ID", "0")) + 37) % 200 + 1
+    env["ROS_DOMAIN_ID"] = str(domain)
+    p = subprocess.run([sys.executable, str(ROOT / "run_experiment.py"), "--world", "ideal", "--scenario", "open_sea",
+                        "--controller", "mpc", "--duration", "4", "--warmup", "1", "--in-process", "--quiet",
+                        "--out", str(tmp_path / "runs"), "--domain-base", str(domain)],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr[-2000:]
+    run = tmp_path / "runs" / "open_sea_mpc"
+    (mcap,) = (run / "recording").glob("*.mcap")
+    gif = tmp_path / "gif" / "run.gif"
+    # the run dir beside its own mcap: two panels, 1 s at 5 fps
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "render_run.py"), str(run), str(mcap), "--out", str(gif),
+                        "--start", "1", "--seconds", "1", "--fps", "5"], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert str(gif) in p.stdout and "5 frames" in p.stdout
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == 5 and im.size[0] == 900
+    missing = tmp_path / "no_such_run"
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "render_run.py"), str(missing), "--out",
+                        str(tmp_path / "x.gif")], cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and str(missing) in lines[0], p.stderr[-1500:]
+    assert not (tmp_path / "x.gif").exists()
