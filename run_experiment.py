@@ -636,6 +636,13 @@ def parse_args(argv=None):
     ap.add_argument("--warmup", type=float, default=5.0, help="sim seconds left out of the metrics (default 5)")
     ap.add_argument("--domain-base", type=int, default=None, help="first ROS domain id (default from the PID)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--jobs", type=int, default=1, metavar="K",
+                    help="runs at once, each in its own process and ROS domain (default 1); the metrics are the "
+                         "same as one at a time (lockstep)")
+    ap.add_argument("--force", action="store_true",
+                    help="run again the runs that finished before (their summary_row.json is there); without it a "
+                         "campaign resumes where it stopped")
+    ap.add_argument("--only", default=None, help=argparse.SUPPRESS)  # a --jobs child: the one run of this name
     ap.add_argument("--no-visualization", action="store_true",
                     help="leave /tf, /robot_description and the markers out of the recordings (saves a few seconds "
                          "per run)")
@@ -648,6 +655,8 @@ def parse_args(argv=None):
         ap.error(f"--seeds must be >= 1, got {args.seeds}")
     if args.seeds > 1 and args.bag is not None:
         ap.error("--seeds generates other realisations of the bundled sea states; it does not apply to --bag")
+    if args.jobs < 1:
+        ap.error(f"--jobs must be >= 1, got {args.jobs}")
     return args
 
 
@@ -851,25 +860,35 @@ def main(argv=None) -> int:
         use_workspace_in_this_process()
         runs = plan_runs(args)
         args.out.mkdir(parents=True, exist_ok=True)
-        rows, recs, faults = [], {}, []
+        if args.only is not None:  # a child of --jobs: this one run
+            runs = [r for r in runs if r.name == args.only]
+            if not runs:
+                raise ExperimentError(f"--only {args.only}: no such run in this campaign")
+        rows_by_name, faults, todo = {}, [], []
         for run in runs:
-            print(f"run {run.name}: {run.controller} on {run.bag.name}, {run.duration_s:.0f} s, {run.mode}, "
-                  f"{'in-process' if args.in_process else 'processes'}, ROS domain {run.domain_id}", flush=True)
-            result = execute_run(run, args.in_process, args.quiet)
-            if result["fault"]:
-                faults.append(f"{run.name}: {result['fault']} (recording kept: {result['recording']})")
-            elif not args.no_visualization:
-                add_run_visualization(run, result)
-            try:
-                rows.append(evaluate(run, result, args.warmup))
-                from arm_mpc_controller.evaluation.metrics import read_recording
-
-                if run.seed == 1 and run.world == args.world[0]:  # the figures: the bundled bag, the first world
-                    rec = read_recording(result["recording"])
-                    rec.task = task_reference_params(run)
-                    recs[(run.scenario, run.controller)] = rec
-            except ValueError as e:
-                faults.append(f"{run.name}: {e}")
+            done = load_row(run)
+            if done is not None and not args.force:
+                print(f"run {run.name}: done before ({run.out_dir / ROW_FILE}), skipped; --force runs it again",
+                      flush=True)
+                rows_by_name[run.name] = done
+            else:
+                todo.append(run)
+        if args.jobs > 1 and len(todo) > 1:
+            faults += run_in_children(todo, args, argv if argv is not None else sys.argv[1:])
+            for run in todo:
+                row = load_row(run)
+                if row is not None:
+                    rows_by_name[run.name] = row
+        else:
+            for run in todo:
+                row, fault = run_one(run, args)
+                faults += fault
+                if row is not None:
+                    rows_by_name[run.name] = row
+        if args.only is not None:
+            return 1 if faults and _print_faults(faults) else 0
+        rows = [rows_by_name[r.name] for r in runs if r.name in rows_by_name]
+        recs = figure_recordings(runs, rows_by_name, args)
         write_outputs(args, rows, recs)
     except ExperimentError as e:
         print(f"run_experiment: {e}", file=sys.stderr)
@@ -881,10 +900,110 @@ def main(argv=None) -> int:
         print("run_experiment: interrupted; child processes stopped", file=sys.stderr)
         return 130
     if faults:
-        for f in faults:
-            print(f"run_experiment: FAULT {f}", file=sys.stderr)
+        _print_faults(faults)
         return 1
     return 0
+
+
+def _print_faults(faults: list[str]) -> bool:
+    for f in faults:
+        print(f"run_experiment: FAULT {f}", file=sys.stderr)
+    return True
+
+
+ROW_FILE = "summary_row.json"  # a finished run's row of summary.json, beside its recording: what resume reads
+
+
+def load_row(run: Run) -> dict | None:
+    """The row a finished run left (None: not run, or not to the end)."""
+    try:
+        return json.loads((run.out_dir / ROW_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def run_one(run: Run, args) -> tuple[dict | None, list[str]]:
+    """Execute one run, add the viewer's topics, evaluate it and leave its row beside it."""
+    print(f"run {run.name}: {run.controller} on {run.bag.name}, {run.duration_s:.0f} s, {run.mode}, "
+          f"{'in-process' if args.in_process else 'processes'}, ROS domain {run.domain_id}", flush=True)
+    (run.out_dir / ROW_FILE).unlink(missing_ok=True)
+    result = execute_run(run, args.in_process, args.quiet)
+    faults = []
+    if result["fault"]:
+        faults.append(f"{run.name}: {result['fault']} (recording kept: {result['recording']})")
+    elif not args.no_visualization:
+        add_run_visualization(run, result)
+    try:
+        row = evaluate(run, result, args.warmup)
+    except ValueError as e:
+        return None, faults + [f"{run.name}: {e}"]
+    if not faults:  # only a run that went to its end counts as done
+        (run.out_dir / ROW_FILE).write_text(json.dumps(_json_safe(row), indent=2, allow_nan=False) + "\n")
+    return row, faults
+
+
+def run_in_children(runs: list[Run], args, argv: list[str]) -> list[str]:
+    """--jobs K: each run in its own run_experiment.py process (its own ROS domain already), K at a time. On an
+    interrupt every child gets SIGTERM (and stops its nodes), then the parent returns."""
+    import subprocess
+
+    base = [a for i, a in enumerate(argv) if a not in ("--force",)]
+    base = _drop_option(base, "--jobs")
+    pending, running, faults = list(runs), {}, []
+    try:
+        while pending or running:
+            while pending and len(running) < args.jobs:
+                run = pending.pop(0)
+                cmd = [sys.executable, str(ROOT / "run_experiment.py"), *base, "--jobs", "1", "--force",
+                       "--only", run.name]
+                running[run.name] = subprocess.Popen(cmd)
+            time.sleep(0.2)
+            for name, proc in list(running.items()):
+                if proc.poll() is not None:
+                    del running[name]
+                    if proc.returncode not in (0, 1):
+                        faults.append(f"{name}: its process exited with {proc.returncode} (see {name}/*.log)")
+                    elif proc.returncode == 1 and not any(f.startswith(name + ":") for f in faults):
+                        faults.append(f"{name}: failed (its FAULT line above)")
+    except KeyboardInterrupt:
+        for proc in running.values():
+            proc.terminate()
+        for proc in running.values():
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        raise
+    return faults
+
+
+def _drop_option(argv: list[str], name: str) -> list[str]:
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        if a == name:
+            skip = True
+            continue
+        if a.startswith(name + "="):
+            continue
+        out.append(a)
+    return out
+
+
+def figure_recordings(runs: list[Run], rows_by_name: dict, args) -> dict:
+    """The recordings the figures draw: seed 1 (the bundled bag) of the first world, each with its task."""
+    from arm_mpc_controller.evaluation.metrics import read_recording
+
+    recs = {}
+    for run in runs:
+        row = rows_by_name.get(run.name)
+        if row is not None and run.seed == 1 and run.world == args.world[0]:
+            rec = read_recording(row["recording"])
+            rec.task = task_reference_params(run)
+            recs[(run.scenario, run.controller)] = rec
+    return recs
 
 
 def _json_safe(row: dict) -> dict:

@@ -297,3 +297,25 @@ def test_a_bad_world_file_is_one_line_naming_the_file_and_key(tmp_path, text, ne
     assert code == 2 and len(lines) == 1, err
     assert str(world) in lines[0] and needle in lines[0] and "Traceback" not in err
     assert not (tmp_path / "o").exists()  # refused before anything ran
+
+
+def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path):
+    # --jobs 2: each run in its own process and domain, two at a time; the same figures as one at a time. Run again
+    # on the same directory, the finished runs are skipped (their summary_row.json), unless --force.
+    common = ["--scenario", "open_sea", "--controller", "ik,dls", "--world", "ideal", "--duration", "2",
+              "--warmup", "0.5", "--no-visualization", "--domain-base", str(_domain())]
+    a = subprocess.run([*SCRIPT, *common, "--jobs", "2", "--out", str(tmp_path / "par")], capture_output=True,
+                       text=True, timeout=300)
+    assert a.returncode == 0, a.stdout[-1500:] + a.stderr[-1500:]
+    b = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
+                       timeout=300)
+    assert b.returncode == 0, b.stdout[-1500:] + b.stderr[-1500:]
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS | {"cpu_s_per_sim_s"}}  # noqa: E731
+                          for r in rows]
+    par = json.loads((tmp_path / "par" / "summary.json").read_text())
+    ser = json.loads((tmp_path / "ser" / "summary.json").read_text())
+    assert [r["controller"] for r in par] == ["ik", "dls"] and strip(par) == strip(ser)
+    again = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 0 and again.stdout.count("skipped; --force runs it again") == 2, again.stdout[-800:]
+    assert json.loads((tmp_path / "ser" / "summary.json").read_text()) == ser
