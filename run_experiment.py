@@ -49,6 +49,10 @@ class ExperimentError(RuntimeError):
     """A problem the user can act on: printed as one line, exit code 1."""
 
 
+class SchedulerError(RuntimeError):
+    """The Dask scheduler given cannot be reached: one line, exit code 2 (a bad option, like a bad world)."""
+
+
 # --------------------------------------------------------------------------------------------------
 # Workspace
 # --------------------------------------------------------------------------------------------------
@@ -639,6 +643,9 @@ def parse_args(argv=None):
     ap.add_argument("--jobs", type=int, default=1, metavar="K",
                     help="runs at once, each in its own process and ROS domain (default 1); the metrics are the "
                          "same as one at a time (lockstep)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="send the runs to a Dask distributed cluster (e.g. tcp://10.0.0.5:8786) whose workers have "
+                         "this workspace at the same path and see --out; the metrics are the same as here")
     ap.add_argument("--force", action="store_true",
                     help="run again the runs that finished before (their summary_row.json is there); without it a "
                          "campaign resumes where it stopped")
@@ -873,7 +880,13 @@ def main(argv=None) -> int:
                 rows_by_name[run.name] = done
             else:
                 todo.append(run)
-        if args.jobs > 1 and len(todo) > 1:
+        if args.scheduler and todo:
+            faults += run_on_cluster(todo, args, argv if argv is not None else sys.argv[1:])
+            for run in todo:
+                row = load_row(run)
+                if row is not None:
+                    rows_by_name[run.name] = row
+        elif args.jobs > 1 and len(todo) > 1:
             faults += run_in_children(todo, args, argv if argv is not None else sys.argv[1:])
             for run in todo:
                 row = load_row(run)
@@ -893,7 +906,7 @@ def main(argv=None) -> int:
     except ExperimentError as e:
         print(f"run_experiment: {e}", file=sys.stderr)
         return 1
-    except WorldError as e:
+    except (WorldError, SchedulerError) as e:
         print(f"run_experiment: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -947,16 +960,12 @@ def run_in_children(runs: list[Run], args, argv: list[str]) -> list[str]:
     interrupt every child gets SIGTERM (and stops its nodes), then the parent returns."""
     import subprocess
 
-    base = [a for i, a in enumerate(argv) if a not in ("--force",)]
-    base = _drop_option(base, "--jobs")
     pending, running, faults = list(runs), {}, []
     try:
         while pending or running:
             while pending and len(running) < args.jobs:
                 run = pending.pop(0)
-                cmd = [sys.executable, str(ROOT / "run_experiment.py"), *base, "--jobs", "1", "--force",
-                       "--only", run.name]
-                running[run.name] = subprocess.Popen(cmd)
+                running[run.name] = subprocess.Popen(child_command(argv, run))
             time.sleep(0.2)
             for name, proc in list(running.items()):
                 if proc.poll() is not None:
@@ -974,6 +983,62 @@ def run_in_children(runs: list[Run], args, argv: list[str]) -> list[str]:
             except subprocess.TimeoutExpired:
                 proc.kill()
         raise
+    return faults
+
+
+def child_command(argv: list[str], run: Run, python: str | None = None) -> list[str]:
+    """The command that runs one run of this campaign alone (a --jobs child, or a Dask task)."""
+    base = _drop_option(_drop_option([a for a in argv if a != "--force"], "--jobs"), "--scheduler")
+    return [python or sys.executable, str(ROOT / "run_experiment.py"), *base, "--jobs", "1", "--force",
+            "--only", run.name]
+
+
+def _cluster_task(cmd: list[str], row_path: str) -> tuple[int, str | None, str]:
+    """On a Dask worker: run one run's command; its exit code, its summary row (JSON text) and its last output."""
+    import subprocess as sp
+
+    p = sp.run(cmd, capture_output=True, text=True)
+    try:
+        row = Path(row_path).read_text()
+    except OSError:
+        row = None
+    return p.returncode, row, (p.stdout + p.stderr)[-2000:]
+
+
+def run_on_cluster(runs: list[Run], args, argv: list[str]) -> list[str]:
+    """--scheduler ADDRESS: each run as a task on a Dask distributed cluster whose workers have this workspace at
+    the same path (ROOT) and see the output directory (a shared file system, or the same machine). The rows come
+    back with the tasks and are written beside the runs here too."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ExperimentError("--scheduler needs dask[distributed] (requirements.txt): run make setup") from None
+    try:
+        client = Client(args.scheduler, timeout="10s")
+    except (OSError, TimeoutError) as e:
+        raise SchedulerError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({e}); start one with "
+                             "`dask scheduler` and workers with `dask worker ADDRESS` in this workspace") from None
+    python = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() else None
+    faults = []
+    try:
+        futures = {run.name: client.submit(_cluster_task, child_command(argv, run, python),
+                                           str(run.out_dir / ROW_FILE), key=f"run-{run.name}-{run.domain_id}",
+                                           pure=False) for run in runs}
+        for run in runs:
+            code, row, tail = futures[run.name].result()
+            print(f"run {run.name}: done on the cluster (exit {code})", flush=True)
+            if row is not None:
+                run.out_dir.mkdir(parents=True, exist_ok=True)
+                (run.out_dir / ROW_FILE).write_text(row)
+            if code != 0 or row is None:
+                last = tail.strip().splitlines()[-1] if tail.strip() else "no output"
+                faults.append(f"{run.name}: failed on the cluster (exit {code}): {last}")
+    except KeyboardInterrupt:
+        for f in futures.values():
+            f.cancel()
+        raise
+    finally:
+        client.close()
     return faults
 
 

@@ -319,3 +319,28 @@ def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path):
                            timeout=120)
     assert again.returncode == 0 and again.stdout.count("skipped; --force runs it again") == 2, again.stdout[-800:]
     assert json.loads((tmp_path / "ser" / "summary.json").read_text()) == ser
+
+
+def test_a_campaign_on_a_dask_cluster_gives_the_serial_metrics(tmp_path):
+    # --scheduler: the runs as tasks of a Dask LocalCluster started here (workers on this machine, this workspace);
+    # the same figures as run here. An unreachable scheduler: one line, exit 2.
+    from distributed import LocalCluster
+
+    common = ["--scenario", "inner_bay", "--controller", "dls", "--world", "ideal", "--duration", "2",
+              "--warmup", "0.5", "--no-visualization", "--domain-base", str(_domain())]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        a = subprocess.run([*SCRIPT, *common, "--scheduler", cluster.scheduler_address, "--out",
+                            str(tmp_path / "dask")], capture_output=True, text=True, timeout=300)
+    assert a.returncode == 0, a.stdout[-1500:] + a.stderr[-1500:]
+    assert "done on the cluster (exit 0)" in a.stdout
+    b = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "here")], capture_output=True, text=True,
+                       timeout=300)
+    assert b.returncode == 0, b.stdout[-1500:] + b.stderr[-1500:]
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS | {"cpu_s_per_sim_s"}}  # noqa: E731
+                          for r in rows]
+    assert strip(json.loads((tmp_path / "dask" / "summary.json").read_text())) == strip(
+        json.loads((tmp_path / "here" / "summary.json").read_text()))
+    bad = subprocess.run([*SCRIPT, *common, "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "bad")],
+                         capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]
+    assert bad.returncode == 2 and len(lines) == 1 and "--scheduler tcp://127.0.0.1:9" in lines[0], bad.stderr[-800:]
