@@ -1097,6 +1097,10 @@ def write_outputs(args, rows: list[dict], recs: dict) -> None:
     if recs:
         plot_attitude(recs, args.out / "fig3_attitude.png")
         plot_position(recs, args.out / "fig4_position.png")
+    if seeds:
+        from arm_mpc_controller.evaluation.plots import plot_seed_distributions
+
+        plot_seed_distributions(rows, args.out / "fig_seeds.png")
     print(f"outputs in {args.out}: summary.json, summary.md, fig3_attitude.png, fig4_position.png, "
           f"one recording per run (<run>/recording/)")
 

@@ -92,3 +92,34 @@ def plot_position(runs: dict[tuple[str, str], RunRecording], path: Path) -> None
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_seed_distributions(rows: list[dict], path: Path) -> None:
+    """Each controller's mean errors over the seeds of each sea state (one dot per seed, the mean as a bar):
+    position (cm) and tilt (deg); one row of panels per world."""
+    plt = _plt()
+    worlds = list(dict.fromkeys(r.get("world", "ideal") for r in rows))
+    scenarios = sorted({r["scenario"] for r in rows}, key=lambda s: (s != "inner_bay", s))
+    order = ["ik", "dls", "mpc_fixed_tm", "mpc", "mpc_true_tm", "oracle"]
+    controllers = sorted({r["controller"] for r in rows}, key=lambda c: order.index(c) if c in order else 99)
+    metrics = (("mean_position_error_cm", "position error (cm)"), ("mean_tilt_error_deg", "tilt error (deg)"))
+    fig, axes = plt.subplots(len(worlds), len(scenarios) * 2, figsize=(3.4 * 2 * len(scenarios), 3.0 * len(worlds)),
+                             squeeze=False)
+    for i, w in enumerate(worlds):
+        for j, s in enumerate(scenarios):
+            for m, (key, label) in enumerate(metrics):
+                ax = axes[i][2 * j + m]
+                for k, c in enumerate(controllers):
+                    vals = [r[key] for r in rows if r.get("world", "ideal") == w and r["scenario"] == s
+                            and r["controller"] == c and r.get(key) is not None]
+                    if not vals:
+                        continue
+                    ax.scatter([k] * len(vals), vals, s=14, color="C0", zorder=3)
+                    ax.hlines(np.mean(vals), k - 0.3, k + 0.3, color="k", lw=1.5)
+                ax.set_yscale("log")
+                ax.set_xticks(range(len(controllers)))
+                ax.set_xticklabels(controllers, rotation=45, ha="right", fontsize=7)
+                ax.set_title(f"{w} — {s}: {label}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

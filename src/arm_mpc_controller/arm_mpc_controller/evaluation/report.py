@@ -27,13 +27,16 @@ def _fmt(x, nd=2):
 
 
 def _spread(values):
-    """mean ± half-range of a list of values (one per seed), or the value alone."""
+    """mean ± the half-width of its 95 % confidence interval (Student's t over the seeds), or the value alone."""
+    from scipy.stats import t as student_t
+
     vals = [v for v in values if v is not None]
     if not vals:
         return None, None
     if len(vals) == 1:
         return vals[0], None
-    return statistics.fmean(vals), (max(vals) - min(vals)) / 2
+    n = len(vals)
+    return statistics.fmean(vals), float(student_t.ppf(0.975, n - 1) * statistics.stdev(vals) / n ** 0.5)
 
 
 def summary_markdown(runs: list[dict], command: str = "") -> str:
@@ -53,7 +56,8 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     lines += [
         "Mean errors in `world` over each run after its warm-up, measured from the recordings against the task's",
         "reference (computed by the evaluation from the task's parameters and the vessel's true motion); the paper's",
-        "figures (Section III) beside them. Several seeds of a scenario are shown as mean ± half-range.",
+        "figures (Section III) beside them. Several seeds of a scenario are shown as mean ± the half-width of its 95 %",
+        "confidence interval over the seeds (Student's t), and their spread in fig_seeds.png.",
         "",
         "| sea state | controller | position error (cm) | paper: position (cm) | tilt error (deg) "
         "| paper: attitude (deg) | attitude error (deg) | max pos (cm) | max att (deg) | MPC solve p50 / p99 (ms) "
