@@ -105,32 +105,51 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     assert row["observer_periods_published_pct"] > 50.0, row
 
 
-def test_interrupted_run_leaves_no_process(tmp_path):
-    proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", "mpc", "--duration", "600", "--world", "ideal",
-                             "--out", str(tmp_path / "int"), "--domain-base", str(_domain())],
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_interrupted_run_leaves_no_process(tmp_path, jobs):
+    # --jobs 2: two runs at once, each in a child run_experiment.py: the children and their nodes stop too
+    controllers = "mpc" if jobs == 1 else "ik,mpc"
+    proc = subprocess.Popen([*SCRIPT, "--scenario", "open_sea", "--controller", controllers, "--duration", "600",
+                             "--world", "ideal", "--jobs", str(jobs), "--out", str(tmp_path / "int"),
+                             "--domain-base", str(_domain())],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    domains = [(_domain() + i) % 232 + 1 for i in range(jobs)]
     try:
-        deadline = time.monotonic() + 60
-        domain = _domain() % 232 + 1
-        while time.monotonic() < deadline and len(_children_of_workspace(domain)) < 4:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and min(len(_children_of_workspace(d)) for d in domains) < 4:
             time.sleep(0.2)
-        assert len(_children_of_workspace(domain)) >= 4, "the graph did not start"
+        assert min(len(_children_of_workspace(d)) for d in domains) >= 4, "the graphs did not start"
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
+        proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode != 0
     time.sleep(0.5)
-    assert _children_of_workspace(domain) == []
+    assert all(_children_of_workspace(d) == [] for d in domains)
+    assert _campaign_children(tmp_path / "int") == []
     # every node stopped on the orchestrator's SIGINT mid-run in one line: no abort, no traceback
     logs = list((tmp_path / "int").rglob("*.log"))
-    assert len(logs) >= 4
+    assert len(logs) >= 4 * jobs
     for log in logs:
         text = log.read_text(errors="replace")
         for bad in ("Traceback", "terminate called", "Aborted", "Fatal Python error"):
             assert bad not in text, f"{log.name}: {text[-1200:]}"
+
+
+def _campaign_children(out: Path) -> list[str]:
+    """run_experiment.py processes (a --jobs child) writing into ``out``."""
+    found = []
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                cmd = (Path("/proc") / pid / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if "run_experiment.py" in cmd and str(out) in cmd:
+                found.append(f"{pid}: {cmd[:160]}")
+    return found
 
 
 @pytest.mark.parametrize("argv,needle", [
