@@ -103,17 +103,25 @@ def _params(doc: dict, node: str) -> dict:
     return p if isinstance(p, dict) else {}
 
 
-def run_title(run_dir: Path) -> str:
-    """'<controller> · <scenario> (<world>)': summary.json's row of the run, else run_params.yaml and the dir name."""
+def summary_row(run_dir: Path) -> dict | None:
+    """The run's row of the summary.json beside its dir (None: none there)."""
     try:
         rows = json.loads((run_dir.parent / "summary.json").read_text())
     except (OSError, ValueError):
-        rows = []
+        return None
     for row in rows if isinstance(rows, list) else []:
         rec = row.get("recording") if isinstance(row, dict) else None
-        if rec and Path(rec).parent.parent.name == run_dir.name and row.get("controller"):
-            world = f" ({row['world']})" if row.get("world") else ""
-            return f"{row['controller']} · {row.get('scenario', '?')}{world}"
+        if rec and Path(rec).parent.parent.name == run_dir.name:
+            return row
+    return None
+
+
+def run_title(run_dir: Path) -> str:
+    """'<controller> · <scenario> (<world>)': summary.json's row of the run, else run_params.yaml and the dir name."""
+    row = summary_row(run_dir)
+    if row is not None and row.get("controller"):
+        world = f" ({row['world']})" if row.get("world") else ""
+        return f"{row['controller']} · {row.get('scenario', '?')}{world}"
     doc = _yaml(run_dir / "run_params.yaml")
     controller = next((_params(doc, n)["controller"] for n in doc if "controller" in _params(doc, n)), None)
     name = run_dir.name
@@ -192,15 +200,8 @@ def run_world(run_dir: Path, given: str | None) -> str:
     """The world the run ran in: --world, else its summary.json row, else realistic (run_experiment's default)."""
     if given:
         return given
-    try:
-        rows = json.loads((run_dir.parent / "summary.json").read_text())
-    except (OSError, ValueError):
-        rows = []
-    for row in rows if isinstance(rows, list) else []:
-        rec = row.get("recording") if isinstance(row, dict) else None
-        if rec and Path(rec).parent.parent.name == run_dir.name and row.get("world"):
-            return str(row["world"])
-    return "realistic"
+    row = summary_row(run_dir)
+    return str(row["world"]) if row is not None and row.get("world") else "realistic"
 
 
 def task_of(run_dir: Path, world: str | None):

@@ -329,11 +329,13 @@ def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path):
     b = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
                        timeout=300)
     assert b.returncode == 0, b.stdout[-1500:] + b.stderr[-1500:]
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS | {"cpu_s_per_sim_s"}}  # noqa: E731
-                          for r in rows]
     par = json.loads((tmp_path / "par" / "summary.json").read_text())
     ser = json.loads((tmp_path / "ser" / "summary.json").read_text())
-    assert [r["controller"] for r in par] == ["ik", "dls"] and strip(par) == strip(ser)
+    assert [r["controller"] for r in par] == ["ik", "dls"]
+    for a_row, b_row in zip(par, ser):
+        differ = {k: (a_row[k], b_row.get(k)) for k in a_row
+                  if k not in WALL_KEYS | {"cpu_s_per_sim_s"} and a_row[k] != b_row.get(k)}
+        assert not differ, differ
     again = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
                            timeout=120)
     assert again.returncode == 0 and again.stdout.count("skipped; --force runs it again") == 2, again.stdout[-800:]

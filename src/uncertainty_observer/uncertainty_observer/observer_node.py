@@ -10,8 +10,9 @@ have acted there. Joint states wait in a bounded buffer for those commands:
   Joint states may come at any rate and phase. A timer at t_c on ROS time (wall, or /clock with use_sim_time)
   publishes the estimate once per control period, stamped with that time.
 * lockstep (docs/interfaces.md §Lockstep 3): commands come exactly at the ticks t_k, so a joint state stamped in
-  (t_k, t_{k+1}] needs the one stamped t_k; if it does not come within ``command_timeout_s`` of sim time (measured
-  by newer joint states) or a newer command shows it never will, the last one is held (stale). The estimate of
+  (t_k, t_{k+1}] needs the one stamped t_k; if a newer command shows it never will, or none comes for
+  LOCKSTEP_COMMAND_WAIT_S of wall time (no controller), the last one is held (stale): evidence, not the order in
+  which the two topics happen to be delivered, so a loaded machine gives the same estimates. The estimate of
   tick t_k is published stamped t_k once every joint state up to t_k is in: at the one stamped t_k, or, off the
   grid, before the first one after it (t = 0 included: nominal T_m).
 Message: position = T_m [s], velocity = its standard deviation [s] (T_max while nothing is known), effort = κ1.
@@ -20,6 +21,7 @@ Gen3 model (the nominal one the controllers use, armature included) into the tic
 """
 from __future__ import annotations
 
+import time
 from collections import deque
 
 import numpy as np
@@ -27,6 +29,12 @@ import numpy as np
 from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
                                  positive, reliable_qos, run_node, stamp_to_ns)
 from uncertainty_observer.observer import ESTIMATORS, ObserverParams, TimeConstantObserver, default_L
+
+# Lockstep: how long (wall s) a joint state waits for its tick's command when no controller answers (a graph
+# without one), and how many times max_buffer joint states it may hold meanwhile: the observer is off the
+# lockstep's critical path for laws that do not wait for its T_m, so it may fall behind the sim for a while.
+LOCKSTEP_COMMAND_WAIT_S = 2.0
+LOCKSTEP_BUFFER_FACTOR = 100
 
 
 
@@ -136,7 +144,7 @@ PARAMS = {
     "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
                          positive),
     "command_timeout_s": Param(0.05, "time a joint state waits for its command before the last one is held "
-                               "(period flagged stale) [s]: sim time by newer stamps (lockstep), ROS time (realtime)",
+                               "(period flagged stale) [s]: ROS time (realtime); lockstep waits on evidence (observer_node.py)",
                                positive),
     "max_buffer": Param(200, "joint states buffered while waiting for commands", _int_gt0),
     "clock_reset_s": Param(1.0, "a stamp this far behind the last one is a clock reset (restart) [s]", positive),
@@ -190,6 +198,10 @@ def _make_class():
             self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
             if not self.lockstep:
                 self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
+            else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)
+                from rclpy.clock import Clock, ClockType
+
+                self.create_timer(0.25, self._on_lockstep_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         # -- state -------------------------------------------------------------------------------
         def _reset_state(self):
@@ -200,6 +212,7 @@ def _make_class():
             self.last_js_ns = None  # newest accepted joint-state stamp
             self.stale_now = False
             self.stale_k_ns = None
+            self.wait_k = None  # lockstep: (the tick whose command the buffer waits for, since when: wall s)
             self.last_diag_ns = None
             self.next_tick_ns = None  # lockstep: the next tick whose estimate is published
 
@@ -290,7 +303,7 @@ def _make_class():
                 self.count["joint_states"] += 1
                 self.last_js_ns = ns
                 self.buffer.append((ns, vq))
-                if len(self.buffer) > self.cfg["max_buffer"]:
+                if len(self.buffer) > self.cfg["max_buffer"] * (LOCKSTEP_BUFFER_FACTOR if self.lockstep else 1):
                     self.count["buffer_overflows"] += 1
                 self._drain()
             except Exception as e:
@@ -343,6 +356,13 @@ def _make_class():
                                "one is held")
             return True
 
+        def _on_lockstep_wait(self):
+            try:
+                if self.buffer:
+                    self._drain()
+            except Exception as e:
+                self._warn("timer_exc", f"timer callback failed: {e}")
+
         def _on_timer(self):
             """Real time: once per control period of ROS time, whatever the joint states' stamps."""
             try:
@@ -361,8 +381,16 @@ def _make_class():
             if self.fed_cmd_ns == k_ns:
                 self.stale_now = False
                 return True
+            # Lockstep decides on evidence alone, so that a run gives the same estimate however the messages
+            # interleave on a loaded machine: a newer command (in-order topic: the one of t_k will not come), or,
+            # with no controller answering at all, command_timeout_s of WALL time; the buffer bound only
+            # guards memory (lockstep_buffer_factor x max_buffer). Real time uses ROS time (_feed_realtime).
+            if self.wait_k is None or self.wait_k[0] != k_ns:
+                self.wait_k = (k_ns, time.monotonic())
+            waited = time.monotonic() - self.wait_k[1]
             if (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
-                    or self.last_js_ns - ns >= self.timeout_ns or len(self.buffer) > self.cfg["max_buffer"]:
+                    or waited >= max(self.cfg["command_timeout_s"], LOCKSTEP_COMMAND_WAIT_S) \
+                    or len(self.buffer) > LOCKSTEP_BUFFER_FACTOR * self.cfg["max_buffer"]:
                 # It will not come: the drive holds the last command (no switch to fit there).
                 if k_ns != self.stale_k_ns:  # counted once per period
                     self.stale_k_ns = k_ns
