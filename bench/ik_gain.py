@@ -16,7 +16,7 @@ or more (the loop rings, or the joints saturate back and forth). With --json one
 
 Usage: .venv/bin/python bench/ik_gain.py [--law ik|dls] [--worlds ideal,realistic]
        [--scenarios inner_bay,open_sea] [--seeds 3] [--pos-scales 0.5,1,2,4] [--rot-scales 0.5,1,2,4,8]
-       [--scales 0.5,1,2,3] [--rate-limited] [--duration 20] [--warmup 5] [--jobs 2] [--out out/ik_gain] [--json]
+       [--scales 0.5,1,2,3] [--pos-gains 25,50 --rot-gains 7.5,15 | --gains 5,15] [--rate-limited] [--duration 20] [--warmup 5] [--jobs 2] [--out out/ik_gain] [--json]
 """
 from __future__ import annotations
 
@@ -74,10 +74,12 @@ def _job(args):
 
 
 def grid_points(law: str, base: dict, a) -> list[dict]:
+    """The grid: --pos-gains/--rot-gains (--gains) as given, else the scales times the configured gains."""
     if law == "ik":
-        return [{"ik_gain_pos": base["ik_gain_pos"] * sp, "ik_gain_rot": base["ik_gain_rot"] * sr}
-                for sp, sr in itertools.product(a.pos_scales, a.rot_scales)]
-    return [{"dls_gain": base["dls_gain"] * s} for s in a.scales]
+        pos = a.pos_gains or [base["ik_gain_pos"] * x for x in a.pos_scales]
+        rot = a.rot_gains or [base["ik_gain_rot"] * x for x in a.rot_scales]
+        return [{"ik_gain_pos": gp, "ik_gain_rot": gr} for gp, gr in itertools.product(pos, rot)]
+    return [{"dls_gain": g} for g in (a.gains or [base["dls_gain"] * x for x in a.scales])]
 
 
 def label(gains: dict) -> str:
@@ -152,6 +154,9 @@ def main(argv=None) -> int:
                     help="IK: factors on the configured K_rot")
     ap.add_argument("--scales", type=_numbers("--scales"), default=[0.33, 0.5, 1.0, 1.5, 2.0, 3.0],
                     help="DLS: factors on the configured dls_gain")
+    ap.add_argument("--pos-gains", type=_numbers("--pos-gains"), default=None, help="IK: K_pos values (not scales)")
+    ap.add_argument("--rot-gains", type=_numbers("--rot-gains"), default=None, help="IK: K_rot values (not scales)")
+    ap.add_argument("--gains", type=_numbers("--gains"), default=None, help="DLS: gain values (not scales)")
     ap.add_argument("--rate-limited", action="store_true", help="IK: with the MPC's Δu limit (ik_rate_limited)")
     ap.add_argument("--duration", type=float, default=20.0, help="sim seconds per point")
     ap.add_argument("--warmup", type=float, default=5.0, help="sim seconds left out of the errors")
