@@ -128,7 +128,11 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
         def ref_at(t_ns):
             r = ref_by_t.get(int(t_ns))
             return None if r is None else (r[:3], r[3:])
-    est_by_t = dict(zip(t_est.tolist(), est))
+
+    def est_at(t_ns):
+        """The newest estimate stamped at or before t (an IMU-rate estimate is off the ticks' grid)."""
+        i = int(np.searchsorted(t_est, t_ns, side="right")) - 1
+        return None if i < 0 else est[i]
 
     tf_every = max(1, int(round((1e9 / tf_rate_hz) / max(np.median(np.diff(t_js)) if t_js.size > 1 else 1e7, 1))))
     mk_period_ns = int(round(1e9 / marker_rate_hz))
@@ -149,7 +153,7 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
         added.append((t, "/tf", enc_tf({"transforms": tree.moving(t, np.asarray(q)[idx], base.p, usv_q)})))
         if t >= next_mk:
             next_mk = t + mk_period_ns
-            e = est_by_t.get(t)
+            e = est_at(t)
             # every message whole (the circle too): a viewer that seeks shows the newest one only
             mk = scene_markers(t, plate_radius=plate_radius, reference_pose=ref_at(t), circle=circle,
                                truth_pose=(base.p, usv_q), estimate_pose=None if e is None else (e[:3], e[3:]))

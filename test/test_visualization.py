@@ -169,3 +169,13 @@ def test_the_foxglove_layout_shows_topics_a_recording_has(run_dir):
             walk(node["second"])
     walk(layout["layout"])
     assert panels == set(cfg)
+
+
+def test_the_vessel_frames_are_drawn_where_the_estimate_differs_from_the_truth():
+    from gen3_sim.visualization import scene_markers
+
+    truth = ((0.0, 0.0, 0.1), (0.0, 0.0, 0.0, 1.0))
+    same = {m["ns"] for m in scene_markers(0, plate_radius=0.15, truth_pose=truth, estimate_pose=truth)}
+    off = {m["ns"] for m in scene_markers(0, plate_radius=0.15, truth_pose=truth,
+                                          estimate_pose=((0.0, 0.01, 0.1), (0.0, 0.0, 0.0, 1.0)))}
+    assert same == {"deck", "plate"} and off == {"deck", "plate", "vessel_truth", "vessel_estimate"}
