@@ -1065,6 +1065,10 @@ def figure_recordings(runs: list[Run], rows_by_name: dict, args) -> dict:
     for run in runs:
         row = rows_by_name.get(run.name)
         if row is not None and run.seed == 1 and run.world == args.world[0]:
+            if not Path(row["recording"]).is_file():  # a cluster's worker without a shared --out: no figure
+                print(f"run_experiment: {run.name}: its recording {row['recording']} is not here; left out of "
+                      "the figures", file=sys.stderr)
+                continue
             rec = read_recording(row["recording"])
             rec.task = task_reference_params(run)
             recs[(run.scenario, run.controller)] = rec
