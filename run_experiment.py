@@ -749,9 +749,10 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "mpc_solve_ms_p50": solve[0] if run.controller in MPC_CONTROLLERS else None,
         "mpc_solve_ms_p99": solve[1] if run.controller in MPC_CONTROLLERS else None,
         "deadline_misses": int(last_diag(rec, "sim_node", "deadline_misses") or 0),
-        # real time: the share of control periods the observer published an estimate in, and the controller's ticks
-        # that took longer than a period
-        "observer_periods_published_pct": (None if rec.tm_est is None else
+        # real time: the share of control periods the observer published an estimate in (None in lockstep, where it
+        # publishes every tick and only the recorder's stop decides whether the last one is in), and the
+        # controller's ticks that took longer than a period
+        "observer_periods_published_pct": (None if rec.tm_est is None or run.mode != "realtime" else
                                            100.0 * len(rec.tm_est[0]) / (run.duration_s / float(sim_config()["control_period"]) + 1)),
         "controller_overruns": last_diag(rec, run.controller_node, "overruns"),
         "command_latency_ms_p50": last_diag(rec, "sim_node", "command_latency_ms_p50"),

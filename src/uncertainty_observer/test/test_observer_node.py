@@ -94,7 +94,8 @@ def test_bad_messages_time_backwards_and_stale_commands(rig):
     js.publish(msg(2 * MS))  # duplicate (lockstep re-send)
     js.publish(msg(1 * MS))  # backwards, small: dropped
     assert spin_until(lambda: obs.count["duplicates"] == 1 and obs.count["time_backwards"] == 1)
-    # No command for tick 0 ever (no controller): after LOCKSTEP_COMMAND_WAIT_S of wall time the last one is held
+    # No command for tick 0 ever: the test's command publisher is matched, so after LOCKSTEP_COMMAND_WAIT_S of wall
+    # time the last one is held
     for i in range(3, 80):
         js.publish(msg(i * MS))
     assert spin_until(lambda: len(got) >= 3 and obs.count["stale_commands"] >= 1)

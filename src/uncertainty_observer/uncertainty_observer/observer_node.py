@@ -11,8 +11,9 @@ have acted there. Joint states wait in a bounded buffer for those commands:
   publishes the estimate once per control period, stamped with that time.
 * lockstep (docs/interfaces.md §Lockstep 3): commands come exactly at the ticks t_k, so a joint state stamped in
   (t_k, t_{k+1}] needs the one stamped t_k; if a newer command shows it never will, or none comes for
-  LOCKSTEP_COMMAND_WAIT_S of wall time (no controller), the last one is held (stale): evidence, not the order in
-  which the two topics happen to be delivered, so a loaded machine gives the same estimates. The estimate of
+  LOCKSTEP_COMMAND_WAIT_S of wall time, the last one is held (stale): evidence, not the order in which the two
+  topics happen to be delivered, so a loaded machine gives the same estimates. While no command publisher is
+  matched at all, ``command_timeout_s`` of sim time (measured by newer joint states) holds it. The estimate of
   tick t_k is published stamped t_k once every joint state up to t_k is in: at the one stamped t_k, or, off the
   grid, before the first one after it (t = 0 included: nominal T_m).
 Message: position = T_m [s], velocity = its standard deviation [s] (T_max while nothing is known), effort = κ1.
@@ -144,7 +145,8 @@ PARAMS = {
     "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
                          positive),
     "command_timeout_s": Param(0.05, "time a joint state waits for its command before the last one is held "
-                               "(period flagged stale) [s]: ROS time (realtime); lockstep waits on evidence (observer_node.py)",
+                               "(period flagged stale) [s]: ROS time (realtime); in lockstep, sim time while no command publisher is "
+                               "matched, else it waits on evidence (observer_node.py)",
                                positive),
     "max_buffer": Param(200, "joint states buffered while waiting for commands", _int_gt0),
     "clock_reset_s": Param(1.0, "a stamp this far behind the last one is a clock reset (restart) [s]", positive),
@@ -195,7 +197,7 @@ def _make_class():
             from diagnostic_msgs.msg import DiagnosticArray
             self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
             self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
-            self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
+            self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
             if not self.lockstep:
                 self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
             else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)
@@ -385,10 +387,14 @@ def _make_class():
             # interleave on a loaded machine: a newer command (in-order topic: the one of t_k will not come), or,
             # with no controller answering at all, command_timeout_s of WALL time; the buffer bound only
             # guards memory (lockstep_buffer_factor x max_buffer). Real time uses ROS time (_feed_realtime).
+            # While no controller's publisher is matched yet (discovery, or none at all), nothing is on its way:
+            # then command_timeout_s of sim time, measured by newer joint states, as before a controller exists.
             if self.wait_k is None or self.wait_k[0] != k_ns:
                 self.wait_k = (k_ns, time.monotonic())
             waited = time.monotonic() - self.wait_k[1]
+            unmatched = self.cmd_sub.get_publisher_count() == 0
             if (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
+                    or (unmatched and self.last_js_ns - ns >= self.timeout_ns) \
                     or waited >= max(self.cfg["command_timeout_s"], LOCKSTEP_COMMAND_WAIT_S) \
                     or len(self.buffer) > LOCKSTEP_BUFFER_FACTOR * self.cfg["max_buffer"]:
                 # It will not come: the drive holds the last command (no switch to fit there).
