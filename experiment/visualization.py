@@ -100,7 +100,8 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
     for t, pose in zip(t_truth, truth):
         buf.add(int(t), base_state_from_fields(pose, zeros, zeros))
 
-    enc_tf = _encoder(TF_TYPE, tf_message_definition())
+    tf_def = tf_message_definition()
+    enc_tf = _encoder(TF_TYPE, tf_def)
     mdef = message_definition("visualization_msgs/MarkerArray")
     enc_markers = _encoder("visualization_msgs/msg/MarkerArray", mdef)
     added: list[tuple[int, str, bytes]] = []
@@ -205,14 +206,13 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
         shutil.rmtree(tmp_root)
     tmp = tmp_root / src.name  # the same name: the mcap file and metadata.yaml are named after it
     writer = BagWriter(tmp)
-    types = {"/robot_description": "std_msgs/String", "/tf": TF_TYPE, "/tf_static": TF_TYPE,
-             "/viz/markers": "visualization_msgs/MarkerArray", "/viz/tracking_error": "geometry_msgs/Vector3Stamped"}
-    writer.add_topic("/robot_description", types["/robot_description"], durability="transient_local")
-    writer.add_topic("/tf_static", TF_TYPE, durability="transient_local", definition=tf_message_definition())
-    writer.add_topic("/tf", TF_TYPE, definition=tf_message_definition())
-    writer.add_topic("/viz/markers", types["/viz/markers"])
-    writer.add_topic("/viz/tracking_error", types["/viz/tracking_error"])
-    writer.add_topic("/viz/solve_time_ms", types["/viz/tracking_error"])
+    for topic, type_name, durability, definition in (
+            ("/robot_description", "std_msgs/String", "transient_local", None),
+            ("/tf_static", TF_TYPE, "transient_local", tf_def), ("/tf", TF_TYPE, "volatile", tf_def),
+            ("/viz/markers", "visualization_msgs/MarkerArray", "volatile", None),
+            ("/viz/tracking_error", "geometry_msgs/Vector3Stamped", "volatile", None),
+            ("/viz/solve_time_ms", "geometry_msgs/Vector3Stamped", "volatile", None)):
+        writer.add_topic(topic, type_name, durability=durability, definition=definition)
     old = ((t, topic, typ, data) for topic, typ, t, data in reader.raw_messages()
            if topic not in VIZ_TOPICS)
     new = ((t, topic, None, data) for t, topic, data in added)
