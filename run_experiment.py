@@ -212,7 +212,10 @@ def run_overrides(run: Run) -> dict:
     if run.mode == "realtime":
         player["follow_clock"] = True  # the sim's wall-paced /clock: one clock for the whole graph
     controller = {**w.get(run.controller_node, {}), "controller": run.controller, "mode": run.mode,
-                  "command_interface": run.command_interface}
+                  "command_interface": run.command_interface,
+                  # the sim, the observer and the recorder hear the first command (the observer's T_m needs it)
+                  "lockstep_min_command_subscribers": 3,
+                  "lockstep_wait_for_observer": True}  # so its T_m is the same every run, whatever the law
     observer = {**w.get("observer_node", {}), "mode": run.mode}
     if run.mode == "realtime":
         # One clock for the graph: the sim's wall-paced /clock. The controller's and the observer's timers run on

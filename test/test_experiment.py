@@ -332,13 +332,9 @@ def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path):
     par = json.loads((tmp_path / "par" / "summary.json").read_text())
     ser = json.loads((tmp_path / "ser" / "summary.json").read_text())
     assert [r["controller"] for r in par] == ["ik", "dls"]
-    # The observer's T_m error is left out here: it depends on whether the observer's command subscription has
-    # matched the controller's publisher before the first commands go out, a start-up race of the graph that
-    # --jobs makes likelier (the controllers' figures do not depend on it: ik and dls do not take T_m).
     for a_row, b_row in zip(par, ser):
         differ = {k: (a_row[k], b_row.get(k)) for k in a_row
-                  if k not in WALL_KEYS | {"cpu_s_per_sim_s", "time_constant_error_pct"}
-                  and a_row[k] != b_row.get(k)}
+                  if k not in WALL_KEYS | {"cpu_s_per_sim_s"} and a_row[k] != b_row.get(k)}
         assert not differ, differ
     again = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
                            timeout=120)

@@ -238,6 +238,15 @@ PARAMS: dict[str, Param] = {
     "lockstep_startup_timeout_s": Param(60.0, "The same wait before the first tick is answered (the other nodes "
                                         "may still be starting) [s]", positive,
                                         range=(0.001, 3600.0)),
+    "lockstep_min_command_subscribers": Param(0, "Lockstep: the first tick is answered once command_topic has "
+                                              "this many subscribers (e.g. the sim, the observer and a recorder: "
+                                              "a command the observer misses changes its T_m), or after "
+                                              "lockstep_startup_timeout_s (0: at once)", _int_at_least(0),
+                                              range=(0, 64)),
+    "lockstep_wait_for_observer": Param(False, "Lockstep: a law that takes no T_m (ik, dls, oracle) also waits "
+                                        "for the observer's estimate of each tick, as the MPC does, so the "
+                                        "observer keeps step with the sim and estimates the same T_m every run "
+                                        "(else it may fall behind and lose messages on a loaded machine)"),
     "joint_state_timeout_s": Param(0.1, "Joint states older than this (lockstep: sim time behind the newest; "
                                    "realtime: ROS time, or wall time while the clock stands) → the arm is "
                                    "decelerated to rest [s]", positive, range=(0.001, 10.0), dynamic=True),
@@ -383,6 +392,7 @@ class ControllerNode(Node):
         self.lockstep = v["mode"] == "lockstep"
         self.t_c_ns = int(round(v["t_c"] * 1e9))
         self._tm_lag_ns = self.t_c_ns if v["T_m_previous_tick"] else 0  # tick k uses T_m stamped k - lag
+        self._wants_T_m = self.lockstep and (self.controller.uses_T_m or v["lockstep_wait_for_observer"])
         self._timeout_wall = v["lockstep_input_timeout_s"]
         self._js_timeout_ns = int(v["joint_state_timeout_s"] * 1e9)
         self._base_timeout_ns = int(v["base_timeout_s"] * 1e9)
@@ -771,6 +781,9 @@ class ControllerNode(Node):
         # Until the first tick is answered the other nodes may still be starting: wait the start-up timeout.
         limit = self.p["lockstep_startup_timeout_s"] if self._last_tick_ns < 0 else self._timeout_wall
         timed_out = now - self._wait_since >= limit
+        if (self._last_tick_ns < 0 and not timed_out
+                and self.pub_cmd.get_subscription_count() < self.p["lockstep_min_command_subscribers"]):
+            return False  # the sim re-sends tick 0 until it is answered: the next one asks again
         base_ok = (not self.controller.needs_base) or self._base_complete(k)
         if not base_ok and not timed_out and not self._base_absent:
             return False
@@ -779,7 +792,7 @@ class ControllerNode(Node):
             # (the node would fall ever further behind the sim); the watchdog then halts on the base's age.
             self.counts["base_wait_timeouts"] += 1
             self._base_absent = True
-        if self.controller.uses_T_m and self._tm_stamp(k) not in self._tm:
+        if self._wants_T_m and self._tm_stamp(k) not in self._tm:
             alive = (self._tm_wall is not None and now - self._tm_wall < limit)
             self._waits_only_for_T_m = base_ok
             if self._tm_wall is None and not self._observer_absent and not timed_out:

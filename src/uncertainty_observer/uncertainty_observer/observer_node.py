@@ -270,9 +270,16 @@ def _make_class():
                 self.commands[ns] = v
                 if self.newest_cmd_ns is None or ns > self.newest_cmd_ns:
                     self.newest_cmd_ns = ns
-                if len(self.commands) > 64:  # bounded: keep the most recent
-                    for k in sorted(self.commands)[:-32]:
-                        del self.commands[k]
+                if len(self.commands) > 64:
+                    # Bounded: those already handed to the estimator go first; the unfed ones only past the
+                    # memory guard (a lockstep observer behind the sim still needs each of them).
+                    fed = self.fed_cmd_ns if self.fed_cmd_ns is not None else -1
+                    done = sorted(c for c in self.commands if c <= fed)
+                    for c in done[:-1]:
+                        del self.commands[c]
+                    if len(self.commands) > LOCKSTEP_BUFFER_FACTOR * 64:
+                        for c in sorted(self.commands)[:-32]:
+                            del self.commands[c]
                 self._drain()
             except Exception as e:  # never crash on a message
                 self._warn("cmd_exc", f"command callback failed: {e}")
