@@ -4,7 +4,7 @@
 For each scenario (bag) and controller it starts player, gen3_sim, observer and controller — as separate processes
 from their installed executables (default) or as nodes of this process under one executor (--in-process) — each
 run in a ROS domain of its own, with parameters from config/*.yaml; records the run's topics into an mcap; then
-computes every figure from the recording (arm_mpc_controller.evaluation) and writes summary.json, summary.md,
+computes every figure from the recording (experiment.metrics, experiment.report, experiment.plots) and writes summary.json, summary.md,
 fig3_attitude.png and fig4_position.png.
 
 This file is wiring only: options, processes, progress. Physics, control and metrics live in the packages.
@@ -540,7 +540,7 @@ class StartGate:
         import rclpy
         from std_msgs.msg import Empty
 
-        from gen3_sim.node_utils import latched_qos
+        from usv_arm_common.node_utils import latched_qos
 
         self.node = rclpy.create_node("run_experiment", context=context)
         self._pub = self.node.create_publisher(Empty, START_GATE_TOPIC, latched_qos())
@@ -728,7 +728,7 @@ def plan_runs(args) -> list[Run]:
 
 
 def evaluate(run: Run, result: dict, warmup: float) -> dict:
-    from arm_mpc_controller.evaluation.metrics import (base_estimate_rms, last_diag, read_recording,
+    from experiment.metrics import (base_estimate_rms, last_diag, read_recording,
                                                        saturated_command_pct, solve_times_ms, summarise,
                                                        true_time_constant_median_ms)
 
@@ -1063,7 +1063,7 @@ def _drop_option(argv: list[str], name: str) -> list[str]:
 
 def figure_recordings(runs: list[Run], rows_by_name: dict, args) -> dict:
     """The recordings the figures draw: seed 1 (the bundled bag) of the first world, each with its task."""
-    from arm_mpc_controller.evaluation.metrics import read_recording
+    from experiment.metrics import read_recording
 
     recs = {}
     for run in runs:
@@ -1085,8 +1085,8 @@ def _json_safe(row: dict) -> dict:
 
 
 def write_outputs(args, rows: list[dict], recs: dict) -> None:
-    from arm_mpc_controller.evaluation.plots import plot_attitude, plot_position
-    from arm_mpc_controller.evaluation.report import summary_markdown
+    from experiment.plots import plot_attitude, plot_position
+    from experiment.report import summary_markdown
 
     command = "python run_experiment.py " + " ".join(sys.argv[1:])
     (args.out / "summary.json").write_text(json.dumps([_json_safe(r) for r in rows], indent=2, allow_nan=False) + "\n")
@@ -1106,7 +1106,7 @@ def write_outputs(args, rows: list[dict], recs: dict) -> None:
         plot_attitude(recs, args.out / "fig3_attitude.png")
         plot_position(recs, args.out / "fig4_position.png")
     if seeds:
-        from arm_mpc_controller.evaluation.plots import plot_seed_distributions
+        from experiment.plots import plot_seed_distributions
 
         plot_seed_distributions(rows, args.out / "fig_seeds.png")
     print(f"outputs in {args.out}: summary.json, summary.md, fig3_attitude.png, fig4_position.png, "

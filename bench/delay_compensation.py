@@ -20,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
+for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 

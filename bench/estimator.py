@@ -29,10 +29,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
+for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
-from arm_mpc_controller.evaluation.metrics import pose_estimate_errors  # noqa: E402
+from experiment.metrics import pose_estimate_errors  # noqa: E402
 from experiment.world import WorldError, load_world  # noqa: E402
 from experiment.world_loop import estimated_base  # noqa: E402
 from usv_motion_player.base_motion import load_base_motion  # noqa: E402

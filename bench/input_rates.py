@@ -44,7 +44,7 @@ def main(argv=None) -> int:
 
     run_experiment.use_workspace_in_this_process()
     from helpers import truth, write_imu_bag, write_odom_bag, write_pose_bag
-    from arm_mpc_controller.evaluation.metrics import last_diag, read_recording
+    from experiment.metrics import last_diag, read_recording
 
     writers = {"pose": write_pose_bag, "imu": write_imu_bag, "odometry": write_odom_bag}
     rows = []

@@ -25,14 +25,14 @@ from pathlib import Path
 # build's larger products 5-15x slower when the other core is busy (measured), which would flatter the speed-up.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parent.parent
-for pkg in ("gen3_sim", "arm_mpc_controller"):
+for pkg in ("usv_arm_common", "gen3_sim", "arm_mpc_controller"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 import numpy as np  # noqa: E402
 
 from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC  # noqa: E402
 from arm_mpc_controller.reference import so3_log  # noqa: E402
-from gen3_sim.model import Q_HOME, load_gen3_model  # noqa: E402
+from usv_arm_common.model import Q_HOME, load_gen3_model  # noqa: E402
 
 BASE_OFFSET = np.array([0.0, 0.0, 0.3])
 

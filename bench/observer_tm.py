@@ -1,6 +1,6 @@
 """Accuracy of the online T_m observer in the realistic world, over joint-velocity noise and command delay.
 
-Each cell of the grid runs the pure closed loop (arm_mpc_controller.evaluation.closed_loop: gen3_sim's arm at
+Each cell of the grid runs the pure closed loop (experiment.closed_loop: gen3_sim's arm at
 1 kHz on a bundled bag, the controller at 100 Hz) with the realistic world's plant (config/worlds/realistic.yaml:
 payload, inertia errors drawn from plant_seed, friction), a command path with the cell's delay (jitter 0.5 ms,
 commands taken at the drive's 1 ms cycle) and the cell's joint-velocity measurement: ``encoders`` are the world's
@@ -28,7 +28,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-for pkg in ("gen3_sim", "uncertainty_observer", "usv_motion_player", "arm_mpc_controller"):
+for pkg in ("usv_arm_common", "gen3_sim", "uncertainty_observer", "usv_motion_player", "arm_mpc_controller"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 JOINTS = [f"joint_{i}" for i in range(1, 8)]
@@ -49,7 +49,7 @@ def observer_params(**kw):
 def collect(sea: str, noise, delay_ms: float, duration: float, seed: int) -> list:
     """Joint states, commands and true T_m of one cell (closed_loop's samples list)."""
     from arm_mpc_controller.controller_node import config_from_params
-    from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+    from experiment.closed_loop import run_closed_loop
     from experiment import world_loop
     from experiment.world import load_world
     from gen3_sim.command_path import CommandPath

@@ -32,7 +32,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
+for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 from arm_mpc_controller.predictor import PredictorParams, make_predictor  # noqa: E402
@@ -61,7 +61,7 @@ def evaluate(track, params: PredictorParams, horizons, t_c: float, duration: flo
              stride: int = 1, fed=None) -> dict:
     """Per predictor kind: errors at each horizon, fed as the controller feeds them. Returns a nested dict.
 
-    fed: the samples the predictors get (evaluation.closed_loop.BaseFeed: an estimator's output, stamped in
+    fed: the samples the predictors get (experiment.closed_loop.BaseFeed: an estimator's output, stamped in
     bag time); None: the bag's truth. The errors are always against the truth."""
     fed = fed if fed is not None else track
     t_end = min(track.t[-1] - max(horizons), warmup + duration)

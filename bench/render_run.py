@@ -1,11 +1,11 @@
 """An experiment run drawn from its recording as an animated GIF: the arm on the rolling deck holding the plate.
 
 Reads one run's mcap (run_experiment.py writes <out>/<scenario>_<controller>/recording/*.mcap) with the
-evaluation's reader (arm_mpc_controller.evaluation.metrics.read_recording) and the joint positions
+evaluation's reader (experiment.metrics.read_recording) and the joint positions
 (/joint_states/control_rate, else /joint_states, subsampled to the frame times), and draws each frame in the world
 frame (z up), with matplotlib (Agg): the deck, a 2.5 m x 1.5 m rectangle in the usv's x-y plane at its origin,
 moving with the vessel's true pose (/usv/truth/pose); the arm as segments base_link -> joint origins ->
-end_effector_link (forward kinematics of gen3_sim.model, base_link at the sim's base_offset_xyz/rpy in usv:
+end_effector_link (forward kinematics of usv_arm_common.model, base_link at the sim's base_offset_xyz/rpy in usv:
 the run's run_params.yaml, else config/gen3_sim.yaml); the plate, a disc of 0.15 m radius on the recorded
 end-effector pose, normal to its z axis; the reference plate as a translucent ghost disc at the task's reference of
 the same stamp (the evaluation's: metrics.task_reference, from the run's world); the reference circle (its
@@ -137,7 +137,7 @@ def run_title(run_dir: Path) -> str:
 
 def base_offset(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """base_link in usv: (xyz, R) of the sim's base_offset_xyz/rpy, the run's, else config/gen3_sim.yaml's."""
-    from gen3_sim.dynamics import rpy_matrix
+    from usv_arm_common.rotations import rpy_matrix
 
     run = _params(_yaml(run_dir / "run_params.yaml"), "sim_node")
     cfg = _params(_yaml(ROOT / "config" / "gen3_sim.yaml"), "sim_node")
@@ -219,8 +219,8 @@ def load_panel(arg: str, times: np.ndarray, seconds: float, world: str | None = 
     """The geometry of one run at each frame time."""
     import pinocchio as pin
 
-    from arm_mpc_controller.evaluation.metrics import TRUTH_POSE_TOPIC, read_recording, tilt_angle
-    from gen3_sim.model import load_gen3_model
+    from experiment.metrics import TRUTH_POSE_TOPIC, read_recording, tilt_angle
+    from usv_arm_common.model import load_gen3_model
 
     run_dir, mcap = find_mcap(arg)
     try:
@@ -248,7 +248,7 @@ def load_panel(arg: str, times: np.ndarray, seconds: float, world: str | None = 
 
     ie = nearest(rec.ee.t, times)
     # the task's reference at the same ticks (what the evaluation scores), not the controller's own view
-    from arm_mpc_controller.evaluation.metrics import task_reference
+    from experiment.metrics import task_reference
 
     task = task_of(run_dir, world)
     ref_p, ref_R = task_reference(rec.ee.t[ie], task, truth)

@@ -23,7 +23,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
+for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 from experiment.world import WorldError, load_world  # noqa: E402

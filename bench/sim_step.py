@@ -15,14 +15,15 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src" / "gen3_sim"))
+for pkg in ("usv_arm_common", "gen3_sim"):
+    sys.path.insert(0, str(ROOT / "src" / pkg))
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200 + 1))
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 CONTROLLER = r"""
 import sys
 sys.path.insert(0, sys.argv[1])
-from gen3_sim import node_utils as nu
+from usv_arm_common import node_utils as nu
 
 
 def make():
@@ -79,7 +80,7 @@ def bench_node(seconds: float, second_process: bool) -> float:
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
-    from gen3_sim import node_utils as nu
+    from usv_arm_common import node_utils as nu
     from gen3_sim.sim_node import SimNode
 
     proc = None
@@ -89,7 +90,7 @@ def bench_node(seconds: float, second_process: bool) -> float:
         sim = SimNode({"base_motion_source": "builtin", "duration_s": seconds, "lockstep_min_subscribers": 1})
         nodes = [sim]
         if second_process:
-            proc = subprocess.Popen([sys.executable, "-c", CONTROLLER, str(ROOT / "src" / "gen3_sim")])
+            proc = subprocess.Popen([sys.executable, "-c", CONTROLLER, str(ROOT / "src" / "usv_arm_common")])
         else:
             ctl = rclpy.create_node("bench_ctl")
             pub = ctl.create_publisher(JointState, "/arm/joint_velocity_command", nu.reliable_qos())

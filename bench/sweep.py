@@ -1,6 +1,6 @@
 """Tuning sweep of the MPC: Q, R, N_p, N_c, the predictor and its window, on the pure closed loop in a world.
 
-Every point runs arm_mpc_controller.evaluation.closed_loop.run_closed_loop (gen3_sim's ArmOnMovingBase at 1 kHz
+Every point runs experiment.closed_loop.run_closed_loop (gen3_sim's ArmOnMovingBase at 1 kHz
 on the bag's base motion, the Controller at 100 Hz, the observer core for 'mpc'; the nodes' lockstep timing)
 in the world of --world, built by experiment.world_loop from the nodes' own tables, config/*.yaml and the world
 file (realistic: the hull sensors and the estimator's output as the controller's base motion, the plant's
@@ -24,7 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-for pkg in ("gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
+for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controller", "uncertainty_observer"):
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 NO_FRICTION = {"friction_coulomb": [0.0] * 7, "friction_static": [0.0] * 7, "friction_viscous": [0.0] * 7}

@@ -77,8 +77,9 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from gen3_sim.base_samples import BaseSampleBuffer, base_state_from_fields, matrix_quat_xyzw
-    from gen3_sim.model import load_gen3_model
+    from usv_arm_common.base_samples import BaseSampleBuffer, base_state_from_fields
+    from usv_arm_common.rotations import matrix_quat_xyzw
+    from usv_arm_common.model import load_gen3_model
     from gen3_sim.visualization import TransformTree, robot_description, scene_markers
     from usv_motion_player.bag_io import BagError, BagWriter, message_definition, open_bag
 
@@ -112,7 +113,7 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
     # the reference: the task's (as scored), else what the controller published
     circle = None
     if task is not None:
-        from arm_mpc_controller.evaluation.metrics import PoseSeries, task_reference
+        from experiment.metrics import PoseSeries, task_reference
 
         truth_series = PoseSeries(t_truth / 1e9, np.array([p[:3] for p in truth]), np.array([p[3:] for p in truth]))
         period = float(task.period)
@@ -166,7 +167,7 @@ def add_visualization(recording, *, task=None, base_offset_xyz=(0.0, 0.0, 0.3), 
     # the evaluation's errors per tick, for plots
     from geometry_msgs.msg import Vector3Stamped
 
-    from arm_mpc_controller.evaluation.metrics import read_recording, tilt_errors, tracking_errors
+    from experiment.metrics import read_recording, tilt_errors, tracking_errors
 
     rec = read_recording(reader.mcap_files[0])
     rec.task = task

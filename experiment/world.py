@@ -59,7 +59,7 @@ def world_path(name_or_path: str) -> Path:
 def load_world(name_or_path: str, _seen: tuple = ()) -> World:
     import yaml
 
-    from gen3_sim.node_utils import ParameterError, validate
+    from usv_arm_common.node_utils import ParameterError, validate
 
     path = world_path(name_or_path)
     if path.resolve() in _seen:

@@ -1,6 +1,6 @@
 """A world's closed loop without ROS: what the nodes put between the truth and the controller, from their own tables.
 
-``arm_mpc_controller.evaluation.closed_loop.run_closed_loop`` runs the cores the nodes wrap with the nodes'
+``experiment.closed_loop.run_closed_loop`` runs the cores the nodes wrap with the nodes'
 lockstep timing. This module gives it a world (config/worlds/<name>.yaml) as run_experiment.py gives it to the
 nodes: every node's parameters are its table's defaults, then config/<package>.yaml, then the world, then the
 run's seed (noise_seed and plant_seed + seed, as run_experiment.py sets them), and from them
@@ -71,7 +71,7 @@ def observer_params(world, **overrides):
 
 
 def _closed_loop():
-    from arm_mpc_controller.evaluation import closed_loop
+    from experiment import closed_loop
 
     return closed_loop
 
@@ -168,7 +168,7 @@ class WorldInputs:
 def plant_kwargs(sim: dict) -> dict:
     """ArmOnMovingBase's keyword arguments from sim_node's parameters (the plant the node builds)."""
     from gen3_sim.dynamics import plant_errors_from_params
-    from gen3_sim.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS
+    from usv_arm_common.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS
 
     kortex = sim["limits_profile"] == "kortex_driver"
     return {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": sim["T_m"],
@@ -192,7 +192,7 @@ def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s
               observer_overrides: dict | None = None, trace=None, **overrides):
     """One controller in this world on this bag: run_closed_loop with the nodes' parameters (and overrides)."""
     from arm_mpc_controller.controller_node import config_from_params
-    from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+    from experiment.closed_loop import run_closed_loop
 
     extra = {"oracle_bag_path": str(bag_path)} if kind == "oracle" and bag_path else {}
     cfg = config_from_params(controller_values(inputs.world, kind, **overrides, **extra))

@@ -197,7 +197,7 @@ def make_relay(src: str, dst: str, drop: float, max_delay_s: float, seed: int = 
         from rclpy.clock import Clock, ClockType
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
-        from gen3_sim.node_utils import reliable_qos
+        from usv_arm_common.node_utils import reliable_qos
 
         class JointStateRelay(Node):
             def __init__(self):
@@ -437,7 +437,7 @@ def make_probe(topic: str, newest: list):
     def factory(context):
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
-        from gen3_sim.node_utils import reliable_qos
+        from usv_arm_common.node_utils import reliable_qos
 
         node = Node("fault_probe", context=context)
         node.create_subscription(JointState, topic, lambda m: newest.__setitem__(0, max(newest[0], _ns(
@@ -560,7 +560,7 @@ def scenario_lossy_joint_states(out: Path, domain: int, duration_s: float = 3.0,
     finally:
         path = g.close()
     rec = Recording(path)
-    from arm_mpc_controller.evaluation.metrics import read_recording, summarise
+    from experiment.metrics import read_recording, summarise
 
     m = summarise(read_recording(path), 0.5)
     sim = rec.diags("sim_node")
@@ -620,7 +620,7 @@ def scenario_clock_backwards(domain: int) -> dict:
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rosgraph_msgs.msg import Clock
-    from gen3_sim.node_utils import ns_to_stamp, reliable_qos
+    from usv_arm_common.node_utils import ns_to_stamp, reliable_qos
     from usv_motion_player.player_node import make_player
 
     ctx = rclpy.Context()

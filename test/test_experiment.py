@@ -240,7 +240,7 @@ def test_realistic_runs_across_processes_are_deterministic_leave_nothing_behind_
 def test_in_the_realistic_world_only_the_sim_reads_the_truth(tmp_path):
     import rclpy
 
-    from gen3_sim.model import load_gen3_model
+    from usv_arm_common.model import load_gen3_model
 
     run = run_experiment.Run("open_sea", ROOT / "bags" / "open_sea_ss3", "mpc", 2.0, "lockstep", tmp_path,
                              _domain(), "", world="realistic")

@@ -22,7 +22,7 @@ def _run(tmp_path, bag, duration="8"):
                                 "--domain-base", os.environ["ROS_DOMAIN_ID"]])
     assert code == 0
     (row,) = json.loads((out / "summary.json").read_text())
-    from arm_mpc_controller.evaluation.metrics import last_diag, read_recording
+    from experiment.metrics import last_diag, read_recording
 
     rec = read_recording(row["recording"])
     return row, rec, last_diag

@@ -27,12 +27,12 @@ def run_dir(tmp_path_factory):
 
 
 def _quat_R(q):
-    from gen3_sim.base_samples import quat_xyzw_matrix
+    from usv_arm_common.rotations import quat_xyzw_matrix
     return quat_xyzw_matrix(q.x, q.y, q.z, q.w)
 
 
 def test_a_recording_gains_the_viewers_topics_and_evaluates_as_before(run_dir):
-    from arm_mpc_controller.evaluation.metrics import read_recording, summarise
+    from experiment.metrics import read_recording, summarise
     from experiment.visualization import add_visualization
     from experiment.world import load_world
     from usv_motion_player.bag_io import decode_with_mcap_ros2, open_bag
@@ -74,7 +74,7 @@ def test_the_transforms_compose_to_the_recorded_end_effector_pose_and_the_marker
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from arm_mpc_controller.evaluation.metrics import task_reference
+    from experiment.metrics import task_reference
     from experiment.visualization import add_visualization
     from experiment.world import load_world
 

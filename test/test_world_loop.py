@@ -65,7 +65,7 @@ def test_the_pure_loop_is_the_node_graph_bit_for_bit(world, controller, warmup, 
     import json
     import os
 
-    from arm_mpc_controller.evaluation.metrics import read_recording
+    from experiment.metrics import read_recording
     from usv_motion_player.base_motion import load_base_motion
 
     run_experiment.use_workspace_in_this_process()

@@ -34,7 +34,7 @@ nodes:
     gnss_sigma_horizontal: 0.01         # 1 cm per axis (RTK fixed)
     gnss_sigma_vertical: 0.02           # 2 cm (vertical RTK error is about twice the horizontal one)
     # Gen3 joint encoders: Kinova publishes no resolution. A 14-bit motor-side encoder behind the ~100:1 harmonic
-    # drive (the ratio gen3_sim.model.ARMATURE assumes) gives 2*pi/(2^14*100) rad at the joint; the drive's
+    # drive (the ratio usv_arm_common.model.ARMATURE assumes) gives 2*pi/(2^14*100) rad at the joint; the drive's
     # velocity is the difference of consecutive positions over the 1 ms loop (~1.6e-3 rad/s RMS of quantisation).
     encoder_resolution_rad: 3.835e-6
     encoder_velocity_source: difference

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@usv-arm.invalid">USV arm stabilisation maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>usv_arm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -18,11 +19,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-osqp</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- PyPI-only dependencies (no rosdep key): installed from requirements.txt -->
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>gen3_sim</exec_depend>
-  <exec_depend>uncertainty_observer</exec_depend>
+  <!-- the oracle reads its bag with the player's reader -->
   <exec_depend>usv_motion_player</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -7,13 +7,14 @@
   <maintainer email="maintainers@usv-arm.invalid">USV arm stabilisation maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>usv_arm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>gen3_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

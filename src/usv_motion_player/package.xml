@@ -7,6 +7,7 @@
   <maintainer email="maintainers@usv-arm.invalid">USV arm stabilisation maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>usv_arm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -23,7 +24,6 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2-support</exec_depend>
   <exec_depend>python3-filterpy</exec_depend>
-  <exec_depend>gen3_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

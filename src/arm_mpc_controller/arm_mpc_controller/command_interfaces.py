@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 # The interfaces and the tool frame are the robot's side's (gen3_sim), which this module must agree with.
-from gen3_sim.command_interfaces import INTERFACES, TOOL_FRAME, tool_twist_from_base  # noqa: F401
+from usv_arm_common.command_interfaces import tool_twist_from_base
 
 
 def tool_twist(plan) -> np.ndarray:

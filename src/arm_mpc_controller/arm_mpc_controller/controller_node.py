@@ -26,12 +26,13 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from gen3_sim.model import ACCELERATION_LIMITS, Q_HOME
-from gen3_sim.node_utils import (ERROR, OK, WARN, Param, ParameterError, check_update, declare, diagnostic_array, each,
-                                 non_negative, ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
+from usv_arm_common.command_interfaces import INTERFACES, TOOL_FRAME
+from usv_arm_common.model import ACCELERATION_LIMITS, Q_HOME
+from usv_arm_common.node_utils import (ERROR, OK, WARN, Param, ParameterError, check_update, declare, diagnostic_array,
+                                       each, non_negative, ns_to_stamp, one_of, positive, reliable_qos, run_node,
+                                       stamp_to_ns)
 
 from .baselines import DLS_DAMPING, DLS_GAIN, JT_GAIN_POS, JT_GAIN_ROT
-from .command_interfaces import INTERFACES, TOOL_FRAME
 from .controllers import KINDS, Controller, ControllerConfig
 from .mpc import _GEN3_U_MAX, MPCParams
 from .predictor import PredictorParams
@@ -440,10 +441,10 @@ class ControllerNode(Node):
         self._solve_hist = DurationHistogram()
 
         # --- ROS I/O ---------------------------------------------------------------------------
+        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray, Int8
-        from diagnostic_msgs.msg import DiagnosticArray
 
         qos = reliable_qos()
         self.interface = v["command_interface"]

@@ -11,7 +11,7 @@ Kinds:
                    upper bound on what prediction can give.
 
 Each :meth:`Controller.step` carries the arm over the command delay (command_delay_s; 0: none), computes FK and
-the Jacobian once (gen3_sim.model.load_gen3_model), the world reference, the reference seen from base_link (at
+the Jacobian once (usv_arm_common.model.load_gen3_model), the world reference, the reference seen from base_link (at
 the instant the command acts for IK/DLS; over the horizon from the predicted base for the MPCs), calls the law,
 bounds each joint near its position limits (the joint-limit damper) and finally clamps the command into ±u_max
 and, for every law that has a rate limit, u_prev ± du_max whatever the law did (the paper's IK has none: the paper
@@ -25,12 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gen3_sim.model import Q_HOME
+from usv_arm_common.model import Q_HOME
 
 from .mpc import MPC, MPCParams, fallback_command, lag_response
 from .predictor import OraclePredictor, PredictorParams, make_predictor
-from .reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
-                        reference_in_base, so3_log)
+from .reference import BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d, reference_in_base, so3_log
 
 KINDS = ("ik", "dls", "mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
 MPC_KINDS = ("mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
@@ -172,7 +171,7 @@ class Controller:
     """The control law of one kind with its predictor, reference and bounds (see the module docstring)."""
 
     def __init__(self, config: ControllerConfig, model=None, oracle_track=None, oracle_time_offset: float = 0.0):
-        from gen3_sim.model import load_gen3_model
+        from usv_arm_common.model import load_gen3_model
 
         self.config = cfg = config
         self.kind = cfg.kind

@@ -41,7 +41,7 @@ import osqp
 import scipy.sparse as sp
 
 # Kinova Gen3 7-DoF figures (URDF velocity limits; user-guide accelerations x t_c = 0.01 s) as defaults only:
-# the controller node passes its own parameters, normally taken from gen3_sim.model.
+# the controller node passes its own parameters, normally taken from usv_arm_common.model.
 _GEN3_U_MAX = (1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218)
 _GEN3_DU_MAX = (0.052, 0.052, 0.052, 0.052, 0.1, 0.1, 0.1)
 

@@ -16,11 +16,11 @@ from arm_mpc_controller.controller_node import (HALT_BAD_JOINT_STATE, HALT_BASE_
                                                 STATUS_OK, STATUS_SATURATED, ControllerNode, config_from_params,
                                                 spec_for)
 from arm_mpc_controller.controllers import Controller  # noqa: E402
-from gen3_sim.node_utils import ParameterError, ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
+from usv_arm_common.node_utils import ParameterError, ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-from gen3_sim.model import Q_HOME as MODEL_Q_HOME  # noqa: E402
+from usv_arm_common.model import Q_HOME as MODEL_Q_HOME  # noqa: E402
 
 Q_HOME = list(MODEL_Q_HOME)
 NAMES = [f"joint_{i}" for i in range(1, 8)]
@@ -298,7 +298,7 @@ def test_bad_params_file_exits_2_with_one_line(tmp_path):
     bad.write_text("ik_node:\n  ros__parameters:\n    N_p: -3\n")
     env = dict(os.environ)
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    env["PYTHONPATH"] = os.pathsep.join([os.path.join(root, "arm_mpc_controller"), os.path.join(root, "gen3_sim"),
+    env["PYTHONPATH"] = os.pathsep.join([os.path.join(root, "arm_mpc_controller"), os.path.join(root, "usv_arm_common"),
                                          env.get("PYTHONPATH", "")])
     r = subprocess.run([sys.executable, "-c", "from arm_mpc_controller.controller_node import main_ik; main_ik()",
                         "--ros-args", "--params-file", str(bad)], env=env, capture_output=True, text=True,
@@ -313,7 +313,7 @@ def test_config_yaml_has_one_entry_per_node_of_known_parameters():
     value (the defaults live in the table: docs/parameters.md)."""
     import yaml
 
-    from gen3_sim.node_utils import check_params_file
+    from usv_arm_common.node_utils import check_params_file
 
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     path = os.path.join(root, "config", "arm_mpc_controller.yaml")
@@ -464,7 +464,7 @@ def test_the_declared_ranges_reach_the_descriptors(ros):
 # -- the node's messages, as a consumer takes them -----------------------------------------------------
 @pytest.mark.parametrize("interface", ["forward_velocity", "twist", "joint_trajectory"])
 def test_each_interface_message_has_the_type_frame_units_and_joint_order_a_driver_expects(ros, interface):
-    from gen3_sim.model import load_gen3_model
+    from usv_arm_common.model import load_gen3_model
 
     MODEL = load_gen3_model()
     f = Feeder(ros, "dls_node", command_interface=interface, command_delay_s=0.002, lockstep_input_timeout_s=5.0)
@@ -472,7 +472,7 @@ def test_each_interface_message_has_the_type_frame_units_and_joint_order_a_drive
         from std_msgs.msg import Float64MultiArray
         from geometry_msgs.msg import TwistStamped
         from trajectory_msgs.msg import JointTrajectory
-        from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+        from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
 
         topic, typ = {"forward_velocity": ("/forward_velocity_controller/commands", Float64MultiArray),
                       "twist": ("/twist_controller/commands", TwistStamped),
@@ -497,7 +497,7 @@ def test_each_interface_message_has_the_type_frame_units_and_joint_order_a_drive
             tw = np.array([m.twist.linear.x, m.twist.linear.y, m.twist.linear.z,
                            m.twist.angular.x, m.twist.angular.y, m.twist.angular.z])
             # back through the robot's side: base axes, and the joint velocities the twist stands for
-            from gen3_sim.command_interfaces import base_twist_from_tool
+            from usv_arm_common.command_interfaces import base_twist_from_tool
 
             # the plan's kinematics are at the instant the command acts; the arm barely moves in 2 ms
             _, R0, J = MODEL.fk_jacobian(q)

@@ -6,7 +6,7 @@ import pytest
 from arm_mpc_controller.controllers import KINDS, Controller, ControllerConfig
 from arm_mpc_controller.mpc import LagJointPlant, MPCParams
 from arm_mpc_controller.reference import matrix_to_quat, pose_errors, rotvec_to_quat, so3_exp
-from gen3_sim.model import Q_HOME, load_gen3_model
+from usv_arm_common.model import Q_HOME, load_gen3_model
 
 T_C = 0.01
 

@@ -6,7 +6,7 @@ import pytest
 from arm_mpc_controller.baselines import JacobianTransposeIK, pose_error
 from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC
 from arm_mpc_controller.reference import so3_log
-from gen3_sim.model import Q_HOME, load_gen3_model
+from usv_arm_common.model import Q_HOME, load_gen3_model
 
 T_NOM = np.full(7, 0.05)
 T_C = 0.01

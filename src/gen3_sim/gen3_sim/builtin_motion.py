@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dynamics import BaseState, rpy_matrix
+from usv_arm_common.base_samples import BaseState
+from usv_arm_common.rotations import rpy_matrix
 
 DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 

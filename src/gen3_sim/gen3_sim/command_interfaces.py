@@ -14,7 +14,7 @@ sides use the same ones.
   (:class:`TrajectoryFollower`): cubic Hermite interpolation of the points' positions and velocities, and a position
   servo on the velocity-commanded drive, q̇_d(t) + K_p (q_d(t) − q).
 
-Twists are [v; w] (linear, then angular), as gen3_sim.model's Jacobian rows: v is the velocity of
+Twists are [v; w] (linear, then angular), as usv_arm_common.model's Jacobian rows: v is the velocity of
 end_effector_link's origin, J = Gen3Model.jacobian / fk_jacobian is in base_link axes (LOCAL_WORLD_ALIGNED).
 """
 from __future__ import annotations
@@ -24,26 +24,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from usv_arm_common.command_interfaces import base_twist_from_tool
+
 from .command_path import CommandPath
-from .model import END_EFFECTOR_FRAME
-
-INTERFACES = ("joint_velocity", "forward_velocity", "twist", "joint_trajectory")
-TOOL_FRAME = END_EFFECTOR_FRAME  # the frame a twist command is expressed in (header.frame_id; "" means it too)
-
-
-def tool_twist_from_base(R0, twist_base) -> np.ndarray:
-    """[v; w] in base_link axes -> the same twist in tool axes (R0ᵀ v, R0ᵀ w); R0 = the tool's rotation in
-    base_link."""
-    R0 = np.asarray(R0, dtype=float)
-    x = np.asarray(twist_base, dtype=float).reshape(6)
-    return np.concatenate([R0.T @ x[:3], R0.T @ x[3:]])
-
-
-def base_twist_from_tool(R0, twist_tool) -> np.ndarray:
-    """[v; w] in tool axes -> base_link axes (R0 v, R0 w): the inverse of :func:`tool_twist_from_base`."""
-    R0 = np.asarray(R0, dtype=float)
-    x = np.asarray(twist_tool, dtype=float).reshape(6)
-    return np.concatenate([R0 @ x[:3], R0 @ x[3:]])
 
 
 def resolved_rate(J, twist_base, damping) -> np.ndarray:
@@ -191,5 +174,5 @@ class TrajectoryFollower:
         return dq_d + self.kp * (q_d - np.asarray(q, dtype=float)), t_eff
 
 
-__all__ = ["INTERFACES", "TOOL_FRAME", "tool_twist_from_base", "base_twist_from_tool", "resolved_rate", "TwistDrive",
+__all__ = ["resolved_rate", "TwistDrive",
            "Trajectory", "trajectory_from_points", "TrajectoryFollower"]

@@ -54,51 +54,14 @@ is removed (an inelastic stop).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from .model import LAG_FIT_GRID, Gen3Model, lag_fit, load_gen3_model
-
-GRAVITY = np.array([0.0, 0.0, -9.81])
-
-
-def rpy_matrix(rpy) -> np.ndarray:
-    """Rotation of roll-pitch-yaw (fixed-axes X, Y, Z; R = Rz(yaw) Ry(pitch) Rx(roll)), as URDF/ROS use."""
-    r, p, y = (float(a) for a in rpy)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-@dataclass
-class BaseState:
-    """Motion of the ``usv`` frame in ``world`` (docs/interfaces.md §Base motion).
-
-    p: origin position in world (3,); R: rotation usv -> world (3, 3);
-    v_body = Rᵀ ṗ; w_body = ω in usv axes; a_body = Rᵀ p̈ (classical, not specific force);
-    dw_body = ω̇ in usv axes (the time derivative of w_body's components).
-    """
-
-    p: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    R: np.ndarray = field(default_factory=lambda: np.eye(3))
-    v_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    w_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    a_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    dw_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    def is_finite(self) -> bool:
-        return all(np.all(np.isfinite(x)) for x in (self.p, self.R, self.v_body, self.w_body, self.a_body, self.dw_body))
-
-    def held(self) -> "BaseState":
-        """The same pose, at rest (what the sim uses when base motion goes stale)."""
-        return BaseState(p=self.p.copy(), R=self.R.copy())
+from usv_arm_common.base_samples import GRAVITY, BaseState
+from usv_arm_common.model import LAG_FIT_GRID, Gen3Model, lag_fit, load_gen3_model
+from usv_arm_common.rotations import cross as _cross, rpy_matrix
 
 
 @dataclass
@@ -178,18 +141,6 @@ def perturbed_model(model: pin.Model, errors: PlantErrors, ee_frame: str = "end_
         I_disc = np.diag([mass * r * r / 4.0, mass * r * r / 4.0, mass * r * r / 2.0])  # axis: tool z
         m.inertias[fr.parentJoint] = m.inertias[fr.parentJoint] + pin.Inertia(mass, c, R @ I_disc @ R.T)
     return m
-
-
-def _cross(a, b) -> np.ndarray:
-    """a × b of two 3-vectors: the same products and differences as np.cross (so bit-identical results), at a
-    tenth of its cost (np.cross spends ~20 us per call on axis handling; the sim makes five per physics step)."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-def _skew(w):
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 class ArmOnMovingBase:

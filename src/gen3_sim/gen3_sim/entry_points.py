@@ -1,5 +1,5 @@
-"""Console entry point (setup.py): signals are noted before the node's heavy imports (gen3_sim.entry)."""
-from gen3_sim.entry import guarded
+"""Console entry point (setup.py): signals are noted before the node's heavy imports (usv_arm_common.entry)."""
+from usv_arm_common.entry import guarded
 
 
 def sim_node():

@@ -29,12 +29,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dynamics import GRAVITY, _cross
-
-# The geodetic origin of `world` (latitude, longitude [deg], WGS-84 ellipsoidal height [m]) that the simulated
-# receiver reports positions against and the estimator converts them back with: any point will do (a fjord
-# here); world x = east, y = north, z = up at it. A real vessel sets its own.
-DATUM = (63.44, 10.40, 0.0)
+from usv_arm_common.base_samples import GRAVITY
+from usv_arm_common.geodesy import (DATUM, enu_to_geodetic, geodetic_to_enu, sigma_to_variances,
+                                    variances_to_sigma)
+from usv_arm_common.rotations import cross as _cross
 
 
 def _vec3(x) -> np.ndarray:
@@ -270,36 +268,6 @@ class JointStateClock:
         self.last_ns = self.next_ns
         self.i += 1
         self._draw()
-
-
-def enu_to_geodetic(position, datum=DATUM) -> tuple[float, float, float]:
-    """A `world` (ENU at ``datum``) position as the receiver reports it: latitude, longitude [deg], ellipsoidal
-    height [m] (WGS-84). The sim's NavSatFix carries these; :func:`geodetic_to_enu` is its inverse (to ~1e-11 m:
-    not bit for bit, so a consumer of the sim's GNSS without ROS takes both ways, :func:`gnss_as_received`)."""
-    import pymap3d
-
-    lat0, lon0, h0 = (float(x) for x in datum)
-    lat, lon, h = pymap3d.enu2geodetic(*(float(x) for x in position), lat0, lon0, h0)
-    return float(lat), float(lon), float(h)
-
-
-def geodetic_to_enu(lat: float, lon: float, h: float, datum=DATUM) -> np.ndarray:
-    """A geodetic position (deg, deg, m) in `world`, the ENU frame at ``datum`` (what the estimator node makes of
-    a NavSatFix)."""
-    import pymap3d
-
-    lat0, lon0, h0 = (float(x) for x in datum)
-    return np.array(pymap3d.geodetic2enu(float(lat), float(lon), float(h), lat0, lon0, h0), dtype=float)
-
-
-def sigma_to_variances(sigma) -> list[float]:
-    """The diagonal of a NavSatFix's position_covariance for per-axis σ (east, north, up) [m²]."""
-    return [float(x) ** 2 for x in sigma]
-
-
-def variances_to_sigma(variances) -> np.ndarray:
-    """Per-axis σ [m] of a NavSatFix's covariance diagonal (negative entries read as 0)."""
-    return np.sqrt(np.maximum(np.asarray([float(v) for v in variances]), 0.0))
 
 
 def gnss_as_received(sample: GnssSample, sim_datum=DATUM, estimator_datum=DATUM):

@@ -26,17 +26,19 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from . import node_utils as nu
-from .base_samples import BaseSampleBuffer, base_state_from_fields, matrix_quat_xyzw
+from usv_arm_common import node_utils as nu
+from usv_arm_common.base_samples import BaseSampleBuffer, BaseState, base_state_from_fields
+from usv_arm_common.command_interfaces import INTERFACES, TOOL_FRAME
+from usv_arm_common.geodesy import DATUM, enu_to_geodetic, sigma_to_variances
+from usv_arm_common.model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
+                                  load_gen3_model)
+from usv_arm_common.rotations import matrix_quat_xyzw
+
 from .builtin_motion import SinusoidalBaseMotion
-from .command_interfaces import (INTERFACES, TOOL_FRAME, TrajectoryFollower, TwistDrive,
-                                 trajectory_from_points)
+from .command_interfaces import TrajectoryFollower, TwistDrive, trajectory_from_points
 from .command_path import CommandPath
-from .dynamics import ArmOnMovingBase, BaseState, plant_errors_from_params
-from .model import (ARMATURE, KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, Q_HOME,
-                    load_gen3_model)
-from .sensors import (DATUM, encoders_from_params, enu_to_geodetic, hull_sensors_from_params,
-                      joint_state_clock_from_params, sigma_to_variances)
+from .dynamics import ArmOnMovingBase, plant_errors_from_params
+from .sensors import encoders_from_params, hull_sensors_from_params, joint_state_clock_from_params
 
 NODE_NAME = "sim_node"
 P = nu.Param

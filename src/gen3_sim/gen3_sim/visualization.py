@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 
-from .base_samples import matrix_quat_xyzw
+from usv_arm_common.rotations import matrix_quat_xyzw
 
 DECK_SIZE = (2.5, 1.5, 0.05)    # m: a box for the deck around the usv origin, its top at z = 0
 LINK_RADIUS = 0.04              # m: the cylinders drawn for the links (the Gen3's links are 7-10 cm across)
@@ -57,7 +57,7 @@ def _body_chain(model: pin.Model) -> list[tuple[int, int, bool]]:
 
 
 def robot_description(gen3) -> str:
-    """The URDF text of ``gen3`` (gen3_sim.model.Gen3Model) with a cylinder visual on every link towards its
+    """The URDF text of ``gen3`` (usv_arm_common.model.Gen3Model) with a cylinder visual on every link towards its
     child joint, for the viewer's robot model (/robot_description)."""
     model = gen3.model
     data = model.createData()

@@ -7,7 +7,8 @@ without it the transforms are left out with one warning (recordings still carry 
 """
 from __future__ import annotations
 
-from . import node_utils as nu
+from usv_arm_common import node_utils as nu
+
 from .visualization import TransformTree, robot_description, scene_markers
 
 
@@ -81,7 +82,7 @@ class LiveVisualization:
         self.next_ns = t_ns + self.period_ns
         from visualization_msgs.msg import Marker
 
-        from .base_samples import matrix_quat_xyzw
+        from usv_arm_common.rotations import matrix_quat_xyzw
 
         usv_q = matrix_quat_xyzw(base.R)
         if self.TFMessage is not None:

@@ -3,11 +3,12 @@ resolved-rate conversion, the twist drive, the trajectory follower."""
 import numpy as np
 import pytest
 
-from gen3_sim.command_interfaces import (TrajectoryFollower, TwistDrive, base_twist_from_tool, resolved_rate,
-                                         tool_twist_from_base, trajectory_from_points)
+from gen3_sim.command_interfaces import TrajectoryFollower, TwistDrive, resolved_rate, trajectory_from_points
+from usv_arm_common.command_interfaces import base_twist_from_tool, tool_twist_from_base
 from gen3_sim.command_path import CommandPath
-from gen3_sim.dynamics import ArmOnMovingBase, rpy_matrix
-from gen3_sim.model import Q_HOME, load_gen3_model
+from gen3_sim.dynamics import ArmOnMovingBase
+from usv_arm_common.rotations import rpy_matrix
+from usv_arm_common.model import Q_HOME, load_gen3_model
 
 MS = 1_000_000
 NAMES = [f"joint_{i}" for i in range(1, 8)]

@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 
 from gen3_sim.builtin_motion import SinusoidalBaseMotion
-from gen3_sim.dynamics import ArmOnMovingBase, BaseState, rpy_matrix
-from gen3_sim.model import load_gen3_model
+from gen3_sim.dynamics import ArmOnMovingBase
+from usv_arm_common.base_samples import BaseState
+from usv_arm_common.rotations import rpy_matrix
+from usv_arm_common.model import load_gen3_model
 
 # Joint table of /work/shared/reference/gen3_7dof_figures.md §2 (origin xyz, rpy), written out independently.
 TABLE = [

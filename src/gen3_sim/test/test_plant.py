@@ -7,7 +7,7 @@ import pytest
 
 from gen3_sim.command_path import CommandPath
 from gen3_sim.dynamics import ArmOnMovingBase, PlantErrors, command_step_response as _response
-from gen3_sim.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, load_gen3_model
+from usv_arm_common.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, load_gen3_model
 
 PAYLOAD = dict(payload_mass=1.0, payload_com=(0.0, 0.0, 0.05), payload_radius=0.15)
 FRICTION = dict(coulomb=(0.08,) * 4 + (0.02,) * 3, static=(0.104,) * 4 + (0.026,) * 3,

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from gen3_sim.dynamics import BaseState, rpy_matrix
+from usv_arm_common.base_samples import BaseState
+from usv_arm_common.rotations import rpy_matrix
 from gen3_sim.sensors import EncoderSpec, GnssSpec, HullImu, ImuSpec, JointEncoders, JointStateClock, RtkGnss
 
 G = 9.81
@@ -159,8 +160,8 @@ def test_difference_velocity_over_an_off_grid_interval():
 
 
 def test_a_fix_reaches_the_estimator_through_the_navsatfix_as_the_nodes_pass_it():
-    from gen3_sim.sensors import (DATUM, enu_to_geodetic, gnss_as_received, geodetic_to_enu, sigma_to_variances,
-                                  variances_to_sigma)
+    from gen3_sim.sensors import gnss_as_received
+    from usv_arm_common.geodesy import DATUM, enu_to_geodetic, geodetic_to_enu, sigma_to_variances, variances_to_sigma
 
     g = RtkGnss(GnssSpec(sigma_horizontal=0.01, sigma_vertical=0.02, dropouts=((0.05, 0.15),)), seed=4)
     base = BaseState(p=np.array([12.3, -4.5, 0.7]), R=rpy_matrix((0.1, -0.05, 0.3)))

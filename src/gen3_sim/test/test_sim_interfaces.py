@@ -9,9 +9,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from gen3_sim import node_utils as nu
-from gen3_sim.command_interfaces import base_twist_from_tool, resolved_rate
-from gen3_sim.model import Q_HOME, load_gen3_model
+from usv_arm_common import node_utils as nu
+from gen3_sim.command_interfaces import resolved_rate
+from usv_arm_common.command_interfaces import base_twist_from_tool
+from usv_arm_common.model import Q_HOME, load_gen3_model
 from gen3_sim.sim_node import SimNode
 
 pytestmark = pytest.mark.integration

@@ -9,7 +9,7 @@ from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from gen3_sim import node_utils as nu
+from usv_arm_common import node_utils as nu
 from gen3_sim.sim_node import PARAMS, SimNode, main
 
 pytestmark = pytest.mark.integration

@@ -9,7 +9,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
-from gen3_sim.node_utils import ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
+from usv_arm_common.node_utils import ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
 from uncertainty_observer.observer_node import ObserverNode  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -137,7 +137,7 @@ def test_config_file_matches_table():
 
     import yaml
 
-    from gen3_sim import node_utils as nu
+    from usv_arm_common import node_utils as nu
     from uncertainty_observer.observer_node import PARAMS
 
     cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "uncertainty_observer.yaml"
@@ -327,7 +327,7 @@ def test_by_arrival_the_command_acts_when_it_reached_the_robots_computer():
 
 
 def test_arrival_pairing_needs_real_time():
-    from gen3_sim.node_utils import ParameterError
+    from usv_arm_common.node_utils import ParameterError
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

@@ -178,9 +178,9 @@ def implicit_correction(p, A, B, C, iterations: int = 60):
 def first_order_fit(Theta) -> np.ndarray:
     """Per joint i, the T of the lag closest in least squares to joint i's velocity after a unit step in its own
     command, for the coupled joints v̇ = Θ (u − v): y_i(t) = [I − e^{−Θt}]_ii (one eigendecomposition, then
-    gen3_sim.model.lag_fit, the definition the simulator's true T_m uses). NaN where Θ is not a stable coupling
+    usv_arm_common.model.lag_fit, the definition the simulator's true T_m uses). NaN where Θ is not a stable coupling
     (an eigenvalue with real part <= 0)."""
-    from gen3_sim.model import LAG_FIT_GRID, lag_fit
+    from usv_arm_common.model import LAG_FIT_GRID, lag_fit
 
     lam, V = np.linalg.eig(np.asarray(Theta, dtype=float))
     n = lam.size

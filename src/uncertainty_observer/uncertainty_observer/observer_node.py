@@ -27,9 +27,9 @@ from collections import deque
 
 import numpy as np
 
-from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
-                                 positive, reliable_qos, run_node, stamp_to_ns)
 from uncertainty_observer.observer import ESTIMATORS, ObserverParams, TimeConstantObserver, default_L
+from usv_arm_common.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
+                                       positive, reliable_qos, run_node, stamp_to_ns)
 
 # Lockstep: how long (wall s) a joint state waits for its tick's command when no controller answers (a graph
 # without one), and how many times max_buffer joint states it may hold meanwhile: the observer is off the
@@ -40,10 +40,10 @@ LOCKSTEP_BUFFER_FACTOR = 100
 
 
 def model_inertia(model=None):
-    """q -> M(q) + diag(armature) of the shared Gen3 model (gen3_sim.model.load_gen3_model), for the tick fit's
+    """q -> M(q) + diag(armature) of the shared Gen3 model (usv_arm_common.model.load_gen3_model), for the tick fit's
     pose (observer.py). It is the nominal model the controllers use; no simulator state enters."""
     if model is None:
-        from gen3_sim.model import load_gen3_model
+        from usv_arm_common.model import load_gen3_model
 
         model = load_gen3_model()
     arm = np.asarray(model.armature, dtype=float)
@@ -167,19 +167,19 @@ def _make_class():
             c = self.cfg
             self.joints = list(c["joint_names"])
             if len(self.joints) != 7 or len(set(self.joints)) != 7:
-                from gen3_sim.node_utils import ParameterError
+                from usv_arm_common.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': parameter 'joint_names' must name 7 distinct joints")
             try:
                 self.obs = TimeConstantObserver(observer_params(c),
                                                 inertia=model_inertia() if c["decouple_with_model"] else None)
             except ValueError as e:
-                from gen3_sim.node_utils import ParameterError
+                from usv_arm_common.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': {e}") from None
             self.tc_ns = int(round(c["t_c"] * 1e9))
             self.lockstep = c["mode"] == "lockstep"
             self.by_arrival = c["command_time"] == "arrival"
             if self.by_arrival and self.lockstep:
-                from gen3_sim.node_utils import ParameterError
+                from usv_arm_common.node_utils import ParameterError
                 raise ParameterError(f"node '{NODE_NAME}': parameter 'command_time' is 'arrival'; it needs mode "
                                      "'realtime' (lockstep pairs by stamp, deterministically)")
             self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))

@@ -37,7 +37,7 @@ class Harness:
         from rclpy.node import Node
         from rosgraph_msgs.msg import Clock
 
-        from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+        from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
         from usv_motion_player import player_node
 
         self.stamp_to_ns = stamp_to_ns
@@ -77,7 +77,7 @@ class Harness:
             self.ex.spin_once(timeout_sec=0.01)
 
     def tick(self, ns, expect_count, timeout=5.0):
-        from gen3_sim.node_utils import ns_to_stamp
+        from usv_arm_common.node_utils import ns_to_stamp
 
         self.clock_ns = ns
         self.clock_pub.publish(self.Clock(clock=ns_to_stamp(ns)))
@@ -238,7 +238,7 @@ def test_nan_and_backwards_samples_are_skipped_with_warning(ros, tmp_path):
 def test_realtime_mode_is_clock_master(ros, tmp_path):
     from rosgraph_msgs.msg import Clock
 
-    from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+    from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
 
     write_pose_bag(tmp_path / "b", truth(2.0))
     h = Harness(ros, {"bag_path": str(tmp_path / "b"), "mode": "realtime", "rate": 2.0})

@@ -7,7 +7,7 @@ import yaml
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 
-from gen3_sim import node_utils as nu
+from usv_arm_common import node_utils as nu
 from usv_motion_player.bag_io import open_bag
 from usv_motion_player.recorder import Recorder
 

@@ -1,5 +1,5 @@
-"""Console entry points (setup.py): signals are noted before the nodes' heavy imports (gen3_sim.entry)."""
-from gen3_sim.entry import guarded
+"""Console entry points (setup.py): signals are noted before the nodes' heavy imports (usv_arm_common.entry)."""
+from usv_arm_common.entry import guarded
 
 
 def player_node():

@@ -41,7 +41,8 @@ import numpy as np
 import pinocchio as pin
 from filterpy.kalman import KalmanFilter
 
-from gen3_sim.dynamics import GRAVITY, rpy_matrix
+from usv_arm_common.base_samples import GRAVITY
+from usv_arm_common.rotations import rpy_matrix
 
 _I3 = np.eye(3)
 

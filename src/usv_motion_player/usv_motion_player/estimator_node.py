@@ -26,9 +26,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, NavSatFix
 
-from gen3_sim.node_utils import (ERROR, OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
-                                 one_of, positive, reliable_qos, run_node, stamp_to_ns)
-from gen3_sim.sensors import DATUM, geodetic_to_enu, variances_to_sigma
+from usv_arm_common.geodesy import DATUM, geodetic_to_enu, variances_to_sigma
+from usv_arm_common.node_utils import (ERROR, OK, WARN, Param, declare, diagnostic_array, each, non_negative,
+                                       ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
 
 from .estimator import EstimatorParams, UsvStateEstimator, rotation_quat_xyzw
 

@@ -150,9 +150,9 @@ def sim_truth(track: BaseMotionTrack, start_offset: float = 0.0, until_ns: int |
               stale_ns: int = 200_000_000):
     """The truth as sim_node holds it in lockstep: the player's base samples up to ``until_ns`` (a Schedule's
     stamps and values, as the player publishes them on /usv/truth/*) built into BaseStates as the sim builds them
-    from the messages (gen3_sim.base_samples). ``stale_ns``: the sim's base_stale_s. For the closed loop without
+    from the messages (usv_arm_common.base_samples). ``stale_ns``: the sim's base_stale_s. For the closed loop without
     ROS: the base it gives the arm and the hull sensors is then the sim's, bit for bit."""
-    from gen3_sim.base_samples import BaseSampleBuffer, base_state_from_fields
+    from usv_arm_common.base_samples import BaseSampleBuffer, base_state_from_fields
 
     sch = Schedule(track, start_offset)
     buf = BaseSampleBuffer(stale_ns)

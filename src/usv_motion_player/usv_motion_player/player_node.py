@@ -16,8 +16,8 @@ from __future__ import annotations
 import sys
 import time
 
-from gen3_sim.node_utils import (OK, WARN, Param, declare, diagnostic_array, non_negative, ns_to_stamp, one_of,
-                                 positive, reliable_qos, run_node, stamp_to_ns)
+from usv_arm_common.node_utils import (OK, WARN, Param, declare, diagnostic_array, non_negative, ns_to_stamp, one_of,
+                                       positive, reliable_qos, run_node, stamp_to_ns)
 
 from .bag_io import BagError, BagReader, message_class
 from .base_motion import load_base_motion
@@ -81,11 +81,10 @@ def make_player(context=None, **overrides):
     """The player node (parameters given as overrides; context for in-process tests). Raises BagError.
 
     The class is built lazily so that importing this module needs no rclpy."""
-    from rclpy.node import Node
-
-    from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
-    from rosgraph_msgs.msg import Clock
     from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
 
     class PlayerNode(Node):
         def __init__(self):

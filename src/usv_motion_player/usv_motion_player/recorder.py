@@ -11,7 +11,7 @@ from pathlib import Path
 
 from rclpy.node import Node
 
-from gen3_sim.node_utils import reliable_qos, stamp_to_ns
+from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
 
 from .bag_io import BagWriter, message_class
 

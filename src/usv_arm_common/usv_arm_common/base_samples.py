@@ -2,7 +2,7 @@
 
 sim_node feeds it from /usv/truth/{pose,twist,accel} (each complete triple of a stamp one sample, built by
 :func:`base_state_from_fields`) and asks it for the base at every physics step, every tick's end-effector pose and
-every hull-sensor sample; the closed loop without ROS (arm_mpc_controller.evaluation.closed_loop,
+every hull-sensor sample; the closed loop without ROS (experiment.closed_loop,
 experiment.world_loop) feeds it the same samples with the same stamps (usv_motion_player.playback's, as the player
 publishes them), so both get the base bit for bit alike.
 
@@ -16,40 +16,43 @@ from __future__ import annotations
 
 import bisect
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dynamics import BaseState
+from .rotations import quat_xyzw_matrix
 
 _EYE3 = np.eye(3)
 
-
-def quat_xyzw_matrix(qx: float, qy: float, qz: float, qw: float) -> np.ndarray:
-    """Rotation matrix of a quaternion (x, y, z, w), normalised first: the one the sim makes of a base pose."""
-    nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    qx, qy, qz, qw = qx / nq, qy / nq, qz / nq, qw / nq
-    return np.array([
-        [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
-        [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
-        [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+# world is ENU (z up): gravity points down its z.
+GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-def matrix_quat_xyzw(R) -> tuple[float, float, float, float]:
-    """Rotation matrix -> unit quaternion (x, y, z, w), numerically robust (Shepperd): the one the sim publishes
-    the end-effector pose with (a closed loop without ROS scores that pose through it too)."""
-    t = np.trace(R)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-12))
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return tuple(float(x) for x in q)
+
+@dataclass
+class BaseState:
+    """Motion of the ``usv`` frame in ``world`` (docs/interfaces.md §Base motion).
+
+    p: origin position in world (3,); R: rotation usv -> world (3, 3);
+    v_body = Rᵀ ṗ; w_body = ω in usv axes; a_body = Rᵀ p̈ (classical, not specific force);
+    dw_body = ω̇ in usv axes (the time derivative of w_body's components).
+    """
+
+    p: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    v_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    w_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    a_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    dw_body: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def is_finite(self) -> bool:
+        return all(np.all(np.isfinite(x)) for x in (self.p, self.R, self.v_body, self.w_body, self.a_body, self.dw_body))
+
+    def held(self) -> "BaseState":
+        """The same pose, at rest (what the sim uses when base motion goes stale)."""
+        return BaseState(p=self.p.copy(), R=self.R.copy())
+
+
 
 
 def base_state_from_fields(pose, twist, accel) -> BaseState:
@@ -139,4 +142,4 @@ class BaseSampleBuffer:
                          a_body=lerp(a.a_body, b.a_body), dw_body=lerp(a.dw_body, b.dw_body))
 
 
-__all__ = ["BaseSampleBuffer", "base_state_from_fields", "matrix_quat_xyzw", "quat_xyzw_matrix"]
+__all__ = ["GRAVITY", "BaseState", "BaseSampleBuffer", "base_state_from_fields"]

@@ -1,8 +1,8 @@
 """summary.md's table over seeds: mean ± the 95 % confidence interval of Student's t, and the seeds' figure."""
 import math
 
-from arm_mpc_controller.evaluation.plots import plot_seed_distributions
-from arm_mpc_controller.evaluation.report import summary_markdown
+from experiment.plots import plot_seed_distributions
+from experiment.report import summary_markdown
 
 
 def _rows():

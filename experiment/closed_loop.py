@@ -11,7 +11,7 @@ bit: the same functions on the same numbers; test/test_world_loop.py holds it to
   − start offset in ns, usv_motion_player.playback.Schedule), the joint state stamped t_k, and the observer's T_m
   stamped t_{k-1} (t_k itself with T_m_previous_tick false; tick 0 always its own);
 * its command (stamped t_k) acts over (t_k, t_{k+1}]: the sim integrates physics steps from t_k with it, the
-  base at the start of each step from the sim's own truth buffer (gen3_sim.base_samples, fed with the player's
+  base at the start of each step from the sim's own truth buffer (usv_arm_common.base_samples, fed with the player's
   samples as the sim builds them from the messages: truth_samples);
 * the observer processes every joint state in (t_k, t_{k+1}] with the command stamped t_k;
 * errors: the sim's end-effector pose of each tick (as it publishes it) against the task's reference on the
@@ -70,7 +70,7 @@ class ClosedLoopResult:
 
 
 def truth_samples(track, start_offset_s: float = 0.0, until_s: float | None = None, base_stale_s: float = 0.2):
-    """The bag's true base motion as sim_node holds it (a gen3_sim.base_samples.BaseSampleBuffer: the player's
+    """The bag's true base motion as sim_node holds it (a usv_arm_common.base_samples.BaseSampleBuffer: the player's
     samples and stamps, the sim's interpolation in integer ns), up to sim time ``until_s`` (None: the whole bag).
     ``.at(t_ns)[0]`` is the BaseState the sim gives the arm and the hull sensors at sim time t_ns."""
     from usv_motion_player.playback import sim_truth
@@ -101,14 +101,14 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     samples: a list that gets every joint state as (t, measured q, measured q̇, command stamped t_k) and, at each
     tick, ("T", t_k, true T_m): what an observer sees and what it is scored against (bench/observer_tm.py).
     """
-    from gen3_sim.base_samples import matrix_quat_xyzw
     from gen3_sim.dynamics import ArmOnMovingBase
-    from gen3_sim.model import load_gen3_model
     from uncertainty_observer.observer import ObserverParams, TimeConstantObserver
+    from usv_arm_common.model import load_gen3_model
+    from usv_arm_common.rotations import matrix_quat_xyzw
     from usv_motion_player.playback import Schedule
 
-    from ..controllers import Controller
-    from ..reference import matrix_to_quat
+    from arm_mpc_controller.controllers import Controller
+    from arm_mpc_controller.reference import matrix_to_quat
 
     t_true_next, T_true_held = 0, None
 

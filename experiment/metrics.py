@@ -169,7 +169,7 @@ def task_reference(t: np.ndarray, reference, truth: PoseSeries | None = None) ->
     (``truth``: /usv/truth/pose, interpolated as the simulator interpolates the bag), not with any controller's
     estimate of it. Every controller is scored against this one reference.
     """
-    from ..reference import WorldReference
+    from arm_mpc_controller.reference import WorldReference
 
     t = np.asarray(t, dtype=float)
     usv_p = None

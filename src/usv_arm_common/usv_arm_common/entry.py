@@ -3,7 +3,7 @@
 A node's module imports rclpy, Pinocchio and OSQP (a second or more); a Ctrl-C (or the experiment's SIGINT)
 then would raise KeyboardInterrupt inside a C++ extension's import or call, and the process aborted ("terminate
 called after throwing an instance of 'pybind11::error_already_set'"). Here the signal is only noted; the node's
-`run_node` (gen3_sim.node_utils) sees the note once the imports are done and stops in one line with exit 0.
+`run_node` (usv_arm_common.node_utils) sees the note once the imports are done and stops in one line with exit 0.
 """
 from __future__ import annotations
 

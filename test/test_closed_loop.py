@@ -1,13 +1,13 @@
-"""The pure closed loop (evaluation.closed_loop): the nodes' laws on the sim core without ROS give the ranking the
+"""The pure closed loop (experiment.closed_loop): the nodes' laws on the sim core without ROS give the ranking the
 experiment gives (feed-forward DLS far ahead of Jacobian-transpose IK on the open sea), and bad input is refused."""
 from pathlib import Path
 
 import pytest
 
 from arm_mpc_controller.controllers import ControllerConfig
-from arm_mpc_controller.evaluation.closed_loop import run_closed_loop
+from experiment.closed_loop import run_closed_loop
 
-BAG = Path(__file__).resolve().parents[3] / "bags" / "open_sea_ss3"
+BAG = Path(__file__).resolve().parents[1] / "bags" / "open_sea_ss3"
 
 
 @pytest.fixture(scope="module")

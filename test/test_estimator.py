@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gen3_sim.dynamics import BaseState
+from usv_arm_common.base_samples import BaseState
 from gen3_sim.sensors import GnssSpec, HullImu, ImuSpec, RtkGnss
 from usv_motion_player.base_motion import load_base_motion
 from usv_motion_player.estimator import EstimatorParams, UsvStateEstimator
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[1]
 LEVER_IMU, LEVER_GNSS = (-1.0, 0.3, 0.1), (-1.2, 0.0, 1.5)
 IMU = ImuSpec(rate_hz=100.0, latency_s=0.005, phase_s=0.003, lever_arm=LEVER_IMU, gyro_noise_density=1.22e-4,
               gyro_bias_random_walk=3.9e-6, gyro_turn_on_bias=8.7e-4, gyro_scale_factor=1e-3,
@@ -28,7 +28,7 @@ def track():
 
 
 def _truth(track, t):
-    from arm_mpc_controller.evaluation.metrics import _quat_to_R
+    from experiment.metrics import _quat_to_R
 
     s = track.sample(t)
     return BaseState(p=s["p"], R=_quat_to_R(s["quat"][None])[0], v_body=s["v_body"], w_body=s["w_body"],
@@ -37,7 +37,7 @@ def _truth(track, t):
 
 def replay(track, duration, gnss=True, dropouts=(), initial_rpy=None, seed=1):
     """Sensors measure the truth; the estimator gets their samples in stamp order. Returns its errors."""
-    from arm_mpc_controller.evaluation.metrics import pose_estimate_errors
+    from experiment.metrics import pose_estimate_errors
 
     est = UsvStateEstimator(PARAMS, initial_rpy=initial_rpy)
     imu = HullImu(IMU, seed)
@@ -132,7 +132,7 @@ def test_node_skips_nan_and_backward_samples_and_says_a_wrong_rate(ros):
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Imu
 
-    from gen3_sim.node_utils import ns_to_stamp, reliable_qos
+    from usv_arm_common.node_utils import ns_to_stamp, reliable_qos
     from usv_motion_player.estimator_node import EstimatorNode
 
     node = EstimatorNode({"gnss_topic": "", "imu_rate_hz": 100.0, "mode": "realtime"}, context=ros)

@@ -1,11 +1,13 @@
-"""The sim's truth buffer (gen3_sim.base_samples): what sim_node and the closed loop without ROS share."""
+"""The sim's truth buffer (usv_arm_common.base_samples): what sim_node and the closed loop without ROS share."""
 import math
 
 import numpy as np
 import pytest
 
-from gen3_sim.base_samples import BaseSampleBuffer, base_state_from_fields, matrix_quat_xyzw, quat_xyzw_matrix
-from gen3_sim.dynamics import BaseState, rpy_matrix
+from usv_arm_common.base_samples import BaseSampleBuffer, base_state_from_fields
+from usv_arm_common.rotations import matrix_quat_xyzw, quat_xyzw_matrix
+from usv_arm_common.base_samples import BaseState
+from usv_arm_common.rotations import rpy_matrix
 
 
 def _sample(yaw, x):

@@ -346,7 +346,7 @@ def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param
     from .entry import PENDING
 
     args = sys.argv if args is None else args
-    stop = PENDING  # signals noted since the entry point's first line (gen3_sim.entry), and from now on
+    stop = PENDING  # signals noted since the entry point's first line (usv_arm_common.entry), and from now on
     previous = {sig: signal.signal(sig, lambda signum, _f: stop.append(signum)) for sig in (signal.SIGINT, signal.SIGTERM)}
     if stop:
         code = _stopped(node_name, stop, "before start-up")

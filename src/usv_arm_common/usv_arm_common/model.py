@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-PACKAGE = "gen3_sim"
+PACKAGE = "usv_arm_common"
 URDF_NAME = "gen3_7dof.urdf"
 END_EFFECTOR_FRAME = "end_effector_link"
 

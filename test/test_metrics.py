@@ -2,7 +2,7 @@
 estimate's error carried to the plate, and the tilt leaves yaw out."""
 import numpy as np
 
-from arm_mpc_controller.evaluation.metrics import PoseSeries, sensing_floor, tilt_angle
+from experiment.metrics import PoseSeries, sensing_floor, tilt_angle
 from arm_mpc_controller.reference import matrix_to_quat, rotvec_to_quat, so3_exp
 
 
@@ -36,7 +36,7 @@ def test_tilt_is_the_angle_between_plate_normals():
 
 
 def _recording(t, ee_p, ee_R, ref_p, ref_R, truth=None, task=None):
-    from arm_mpc_controller.evaluation.metrics import RunRecording
+    from experiment.metrics import RunRecording
 
     q = lambda Rs: np.array([matrix_to_quat(R) for R in Rs])  # noqa: E731
     return RunRecording(ee=PoseSeries(t, ee_p, q(ee_R)), ref=PoseSeries(t, ref_p, q(ref_R)), base=None,
@@ -44,7 +44,7 @@ def _recording(t, ee_p, ee_R, ref_p, ref_R, truth=None, task=None):
 
 
 def test_the_task_reference_is_the_circle_of_the_task_parameters_and_rides_with_the_true_vessel():
-    from arm_mpc_controller.evaluation.metrics import task_reference
+    from experiment.metrics import task_reference
     from arm_mpc_controller.reference import ReferenceParams
 
     task = ReferenceParams(center_world=(0.1, -0.2, 0.9), radius=0.4, period=16.0, start_angle=0.3,
@@ -69,7 +69,7 @@ def test_the_task_reference_is_the_circle_of_the_task_parameters_and_rides_with_
 
 
 def test_every_run_is_scored_against_the_task_not_against_the_reference_it_published():
-    from arm_mpc_controller.evaluation.metrics import summarise, task_reference, tracking_errors
+    from experiment.metrics import summarise, task_reference, tracking_errors
     from arm_mpc_controller.reference import ReferenceParams
 
     task = ReferenceParams()
