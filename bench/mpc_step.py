@@ -3,7 +3,7 @@
 
 One "step" is the whole work of a control period: FK and Jacobian from the Gen3 model, the condensed prediction
 matrices, the OSQP update and solve. The sequence is realistic: a kinematic plant (joints as 50 ms first-order
-lags at 1 kHz, arm_mpc_controller.mpc.LagJointPlant) tracks the task's 0.5 m circle while the base heaves, rolls
+lags at 1 kHz, usv_arm_common.lag.LagJointPlant) tracks the task's 0.5 m circle while the base heaves, rolls
 and pitches sinusoidally (sea-state-3-like amplitudes), with N_p = 20, N_c = 10. The MPC closes the loop; the
 naive build solves the very same problem right after each MPC step (interleaved, so both see the same machine
 load) with a fresh OSQP setup each time. The reference X_d is prepared before the timed section (it is the
@@ -30,8 +30,9 @@ for pkg in ("usv_arm_common", "gen3_sim", "arm_mpc_controller"):
 
 import numpy as np  # noqa: E402
 
-from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC  # noqa: E402
+from arm_mpc_controller.mpc import MPC, MPCParams, NaiveMPC  # noqa: E402
 from arm_mpc_controller.reference import so3_log  # noqa: E402
+from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant  # noqa: E402
 from usv_arm_common.model import Q_HOME, load_gen3_model  # noqa: E402
 
 BASE_OFFSET = np.array([0.0, 0.0, 0.3])
@@ -85,7 +86,7 @@ def closed_loop(control, steps: int, t_c: float = 0.01, step_ref=None):
     Returns position errors [m], attitude errors [rad] and the EE positions, one per period.
     """
     model = load_gen3_model()
-    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(model.n, 0.05), dt=0.001)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(model.n, NOMINAL_T_M), dt=0.001)
     u_prev = np.zeros(model.n)
     ep, er, ps = [], [], []
     for k in range(steps):
@@ -148,7 +149,7 @@ def run(steps: int, warmup: int = 50) -> dict:
     prm = MPCParams(u_max=tuple(model.velocity_limits), du_max=tuple(model.acceleration_limits * 0.01))
     mpc = MPC(model.n, prm)
     naive = NaiveMPC(model.n, prm)
-    T_m = np.full(model.n, 0.05)
+    T_m = np.full(model.n, NOMINAL_T_M)
     plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_m, dt=0.001)
     u_prev = np.zeros(model.n)
     # The home pose is on the reference at t = 0: the sequence is tracking, not a large initial transient.

@@ -3,9 +3,10 @@
 For each world (config/worlds/*.yaml, sim_node's plant keys) and joint, on a still, upright base at the home
 pose, after the integrators have taken up the arm's weight:
   * delay: the first physics step at which the joint moves after a step command (through the command path);
-  * T_m fit: the first-order lag 1 − e^{−t/T} fitted in least squares to the step response (0.25 s; the response
-    of the same arm without the command subtracted, so gravity sag cancels) against the simulator's published
-    true T_m (gen3_sim.dynamics.ArmOnMovingBase.true_time_constants) at that pose;
+  * T_m fit: the first-order lag 1 − e^{−t/T} fitted in least squares to the step response after the delay
+    (usv_arm_common.lag.lag_fit, 0.25 s; the response of the same arm without the command subtracted, so gravity
+    sag cancels) against the simulator's published true T_m (gen3_sim.dynamics.ArmOnMovingBase.true_time_constants,
+    the same fit of the linearised loop's response) at that pose;
   * dead band: the smallest constant command (of a geometric ladder) the joint follows to half within 0.1 s.
 
 Usage: .venv/bin/python bench/servo_response.py [--worlds ideal realistic] [--joints 1 2 4 6] [--plot out.png]
@@ -30,6 +31,7 @@ from experiment.world import WorldError, load_world  # noqa: E402
 from gen3_sim.command_path import CommandPath  # noqa: E402
 from gen3_sim.dynamics import ArmOnMovingBase, command_step_response as respond, plant_errors_from_params  # noqa: E402,E501
 from gen3_sim.sim_node import PARAMS as SIM  # noqa: E402
+from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit  # noqa: E402
 
 
 def plant_of(world):
@@ -45,17 +47,14 @@ def measure(world, joints):
     for _ in range(2000):
         arm0.step(np.zeros(7))
     true = arm0.true_time_constants()
-    t = np.arange(1, 251) * 1e-3
-    Ts = np.linspace(0.005, 0.3, 2951)
-    basis = 1.0 - np.exp(-t[None, :] / Ts[:, None])
     rows, curves = [], {}
     for j in joints:
-        y = respond(copy.deepcopy(arm0), path(), j, 0.1, 250)
+        y = respond(copy.deepcopy(arm0), path(), j, 0.1, LAG_FIT_GRID.size)  # 1 ms physics steps: the fit's grid
         moved = np.flatnonzero(np.abs(y) > 1e-6)
         delay_ms = float(moved[0]) if moved.size else float("nan")  # steps of 1 ms before the first motion
         k0 = int(delay_ms) if moved.size else 0
         yy = np.concatenate([y[k0:], np.full(k0, y[-1])])  # the lag after the delay
-        fit = float(Ts[int(np.argmin(np.sum((basis - yy[None, :]) ** 2, axis=1)))])
+        fit = float(lag_fit(yy[:, None])[0])
         dead = None
         for amp in 0.002 * 1.5 ** np.arange(16):
             r = respond(copy.deepcopy(arm0), path(), j, amp, 100)
@@ -96,11 +95,12 @@ def main(argv=None) -> int:
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(a.joints), figsize=(3.2 * len(a.joints), 3), sharey=True)
-        t = np.arange(1, 251)
+        t = LAG_FIT_GRID * 1e3
         for ax, j in zip(np.atleast_1d(axes), a.joints):
             for w in worlds:
                 ax.plot(t, curves[w.name][j - 1], label=w.name)
-            ax.plot(t, 1 - np.exp(-t / 50.0), "k:", label="nominal lag (50 ms)")
+            ax.plot(t, 1 - np.exp(-LAG_FIT_GRID / NOMINAL_T_M), "k:",
+                    label=f"nominal lag ({1e3 * NOMINAL_T_M:.0f} ms)")
             ax.set_title(f"joint {j}")
             ax.set_xlabel("ms after the step")
         np.atleast_1d(axes)[0].set_ylabel("velocity / command")

@@ -36,7 +36,7 @@ import run_experiment as rexp  # noqa: E402  (the one place that knows the insta
 
 rexp.use_workspace_in_this_process()
 
-U_MAX = np.array([1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218])  # config/arm_mpc_controller.yaml
+from usv_arm_common.model import VELOCITY_LIMITS as U_MAX  # noqa: E402  (the controller's default u_max)
 # rad/s: every joint slower than this = at rest. Not 0: on a rolling deck the velocity servo (PI, T_i = 1 s) trims
 # the deck-induced torque slowly, leaving a few 0.01 rad/s of residual joint motion (5 % of the lowest limit).
 REST_VELOCITY = 0.06

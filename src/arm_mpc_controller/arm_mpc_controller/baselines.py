@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .mpc import MPCParams
 from .reference import so3_log
 
 # Defaults from the procedure in the module docstring.
@@ -33,6 +34,9 @@ JT_GAIN_POS = 160.0  # [1/(s m^2)]: Jᵀ's position rows are in m, so u = Jᵀ K
 JT_GAIN_ROT = 60.0  # [1/(s rad)] on the rotation-vector error
 DLS_GAIN = 15.0  # [1/s]: first-order error dynamics ė = -K e when nothing saturates
 DLS_DAMPING = 0.02  # λ [m]: keeps (JJᵀ + λ²I) well conditioned near singularities
+# Default bounds: the MPC's (the Gen3's limits from usv_arm_common.model, the rate limit a_max·t_c at its default
+# t_c); the controllers pass their own.
+_U_MAX, _DU_MAX = MPCParams.u_max, MPCParams.du_max
 
 
 def pose_error(p, R, p_ref, R_ref) -> np.ndarray:
@@ -131,7 +135,7 @@ class JacobianTransposeIK(_Baseline):
     """
 
     def __init__(self, gain_pos: float = JT_GAIN_POS, gain_rot: float = JT_GAIN_ROT,
-                 u_max=(1.3963,) * 4 + (1.2218,) * 3, du_max=None):
+                 u_max=_U_MAX, du_max=None):
         super().__init__(u_max, du_max)
         if not (np.isfinite(gain_pos) and np.isfinite(gain_rot) and gain_pos >= 0 and gain_rot >= 0):
             raise ValueError(f"JacobianTransposeIK: gains must be finite and >= 0, got {gain_pos}, {gain_rot}")
@@ -152,8 +156,8 @@ class DampedLeastSquaresIK(_Baseline):
     arm tracks exactly where it is well conditioned and stays bounded near singularities.
     """
 
-    def __init__(self, gain=DLS_GAIN, damping: float = DLS_DAMPING, u_max=(1.3963,) * 4 + (1.2218,) * 3,
-                 du_max=(0.052,) * 4 + (0.1,) * 3, manipulability_threshold: float = 0.0):
+    def __init__(self, gain=DLS_GAIN, damping: float = DLS_DAMPING, u_max=_U_MAX, du_max=_DU_MAX,
+                 manipulability_threshold: float = 0.0):
         super().__init__(u_max, du_max)
         self.K = _vec(gain, 6, "gain")
         if np.any(self.K < 0) or not (np.isfinite(damping) and damping >= 0):

@@ -25,16 +25,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usv_arm_common.lag import NOMINAL_T_M, lag_response
 from usv_arm_common.model import Q_HOME
 
-from .mpc import MPC, MPCParams, fallback_command, lag_response
+from .mpc import MPC, MPCParams, fallback_command
 from .predictor import OraclePredictor, PredictorParams, make_predictor
 from .reference import BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d, reference_in_base, so3_log
 
 KINDS = ("ik", "dls", "mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
 MPC_KINDS = ("mpc", "mpc_fixed_tm", "mpc_true_tm", "oracle")
 OBSERVER_KINDS = ("mpc", "oracle")  # the laws that take the observer's T_m (through the confidence gate)
-NOMINAL_T_M = 0.05
 
 
 @dataclass

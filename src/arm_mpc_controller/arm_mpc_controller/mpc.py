@@ -1,7 +1,7 @@
-"""The paper's MPC (eqs. 5-8) solved with OSQP: pure core, numpy + osqp only (no rclpy).
+"""The paper's MPC (eqs. 5-8) solved with OSQP: pure core (numpy, osqp and usv_arm_common; no rclpy).
 
-Model (paper eqs. 1, 3, 5-7). Each joint is a first-order lag q̈ = (u - q̇)/T_m on the commanded joint velocity
-u = q̇_d. Over one control period t_c, with a = exp(-t_c/T_m) (element-wise):
+Model (paper eqs. 1, 3, 5-7): usv_arm_common.lag, the joints' first-order lag q̈ = (u - q̇)/T_m on the commanded
+joint velocity u = q̇_d. Over one control period t_c, with a = exp(-t_c/T_m) (element-wise):
 
     q̇(k+1) = a⊙q̇(k) + (1-a)⊙u(k)
     Δq over the period = b⊙q̇(k) + c⊙u(k),   b = T_m(1-a),  c = t_c - T_m(1-a)
@@ -13,10 +13,10 @@ form is exact where the paper's is not. The attitude part of x is the rotation v
 orientation (x_rot(0) = 0), so the reference supplies log(R_ref(k) R_0ᵀ): no Euler-angle wrap, no gimbal lock.
 
 Because the joint dynamics are diagonal, the condensed ("dense") prediction matrices are built per joint with
-vectorised numpy (closed-form step responses of eq. 6 indexed into Toeplitz matrices, two small BLAS products
-for the Hessian): no Python loop over the horizon. Decision variables are the increments Δu(0..N_c-1) (u held
-after N_c), cost (8a) with Q on the pose and velocity errors and R on Δu, bounds (8c) on u and on Δu (which
-includes u(0) - u_prev).
+vectorised numpy (closed-form step responses of eq. 6, lag.LiftedLag, indexed into Toeplitz matrices, two small
+BLAS products for the Hessian): no Python loop over the horizon. Decision variables are the increments
+Δu(0..N_c-1) (u held after N_c), cost (8a) with Q on the pose and velocity errors and R on Δu, bounds (8c) on u
+and on Δu (which includes u(0) - u_prev).
 
 OSQP is set up once, with a structurally dense upper-triangular Hessian, so every period only
 ``update(Px=, q=, l=, u=)`` runs (A never changes), warm-started from the previous solution.
@@ -40,10 +40,13 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-# Kinova Gen3 7-DoF figures (URDF velocity limits; user-guide accelerations x t_c = 0.01 s) as defaults only:
-# the controller node passes its own parameters, normally taken from usv_arm_common.model.
-_GEN3_U_MAX = (1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218)
-_GEN3_DU_MAX = (0.052, 0.052, 0.052, 0.052, 0.1, 0.1, 0.1)
+from usv_arm_common.lag import LiftedLag, zoh_coefficients
+from usv_arm_common.model import ACCELERATION_LIMITS, VELOCITY_LIMITS
+
+_T_C = 0.01  # s, the default control period
+# The Gen3's limits as defaults only (the controller node passes its own parameters). _GEN3_U_MAX: what
+# controller_node imports; usv_arm_common.model.VELOCITY_LIMITS is the name to use.
+_GEN3_U_MAX = tuple(float(x) for x in VELOCITY_LIMITS)
 
 
 @dataclass
@@ -52,7 +55,7 @@ class MPCParams:
 
     N_p: int = 20  # prediction horizon [periods]
     N_c: int = 10  # control horizon [periods]; u is held after N_c
-    t_c: float = 0.01  # control period [s]
+    t_c: float = _T_C  # control period [s]
     Q_pos: tuple = (2000.0, 2000.0, 2000.0)  # weight on position error [1/m^2]
     Q_rot: tuple = (500.0, 500.0, 500.0)  # weight on rotation-vector error [1/rad^2]
     # Weight on ẋ error [v (s/m)^2, w (s/rad)^2]. It damps the approach: with (1, 0.3) a 6 cm step overshoots
@@ -62,7 +65,7 @@ class MPCParams:
     R: tuple = (0.05,) * 7  # weight on Δu [(s/rad)^2]
     R_u: tuple = (1e-3,) * 7  # weight on u (null-space damping, see module doc)
     u_max: tuple = _GEN3_U_MAX  # joint velocity limits [rad/s]
-    du_max: tuple = _GEN3_DU_MAX  # per-period change limits = acceleration limits x t_c [rad/s]
+    du_max: tuple = tuple(float(x) for x in ACCELERATION_LIMITS * _T_C)  # per-period change limits a_max·t_c [rad/s]
     # OSQP time limit per solve [s]; 0 = none. A hit depends on CPU load (→ fallback), so lockstep runs that
     # must repeat exactly should set 0 and rely on max_iter, which bounds the solve deterministically.
     max_solve_time_s: float = 0.005
@@ -203,8 +206,7 @@ class MPC:
         cc = np.arange(Nc)[None, :]
         self._toep = np.where(kk >= cc, kk - cc, Np)  # (Np, Nc)
         self._zero_col = np.zeros((n, 1))
-        self._k = np.arange(1, Np + 1, dtype=float)
-        self._k_tc = self._k * self.t_c
+        self._lag = LiftedLag(self.t_c, Np)
         # u(m) = u_prev + Σ_c M[m, c] Δu(c): Δu(c) acts from period c on; after N_c the last u is held.
         M = (np.arange(Nc)[None, :] <= np.minimum(np.arange(Np), Nc - 1)[:, None]).astype(float)
         self._Mt1 = M.sum(axis=0)  # (Nc,) for the gradient of the R_u term
@@ -252,22 +254,16 @@ class MPC:
     def _build(self, J, x0, qd0, T_m, X_d, u_prev, u_pref, u_bounds=None):
         """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u.
 
-        Closed forms per joint (a = exp(-t_c/T_m), k = 1..N_p periods ahead), from integrating eq. (3):
-          q̇(k) = a^k q̇0 + (1 - a^k) u            for u held constant from period 0 on,
-          Δq(k) = T_m (1 - a^k) q̇0 + (k t_c - T_m (1 - a^k)) u     (eq. 6 with t = k t_c).
-        A Δu applied from period c on acts like such a step started c periods later, so the prediction
-        matrices are Toeplitz in (k - c) and are filled by indexing these two vectors: no loop, no matrix power.
+        The lag's closed forms per joint, k = 1..N_p periods ahead (lag.LiftedLag): the q̇ and Δq responses Vc, Hc
+        to a unit step of u held from period 0 on, and the free response (u held at u_prev). A Δu applied from
+        period c on acts like such a step started c periods later, so the prediction matrices are Toeplitz in
+        (k - c) and are filled by indexing these two vectors: no loop, no matrix power.
         """
         n, Np, Nc = self.n, self.N_p, self.N_c
-        pw = np.exp(np.outer(-self.t_c / T_m, self._k))  # a^k, k = 1..Np, (n, Np)
-        Vc = 1.0 - pw  # q̇ response to a unit step of u
-        Hc = self._k_tc - T_m[:, None] * Vc  # Δq response to a unit step of u
+        Vc, Hc, d_free, v_free = self._lag.predict(T_m, qd0, u_prev)  # (n, Np) each
         # Pd[i, k-1, c]: weight of Δu_i(c) in Δq_i(k) (zero for k <= c), Pv the same for q̇_i(k).
         Pd = np.concatenate([Hc, self._zero_col], axis=1)[:, self._toep]
         Pv = np.concatenate([Vc, self._zero_col], axis=1)[:, self._toep]
-        # Free response (Δu = 0: u held at u_prev).
-        d_free = (T_m * qd0)[:, None] * Vc + u_prev[:, None] * Hc
-        v_free = qd0[:, None] * pw + u_prev[:, None] * Vc
         e_x = x0 + d_free.T @ J.T - X_d[:, :6]  # (Np, 6) predicted pose error
         e_v = v_free.T @ J.T - X_d[:, 6:]
         # Hessian: H[(c,i),(d,j)] = W_x[i,j] Σ_k Pd[i,k,c] Pd[j,k,d] + (same for v), W = Jᵀ Q J.
@@ -437,8 +433,8 @@ class NaiveMPC:
 
     It exists as the benchmark's point of comparison and as an independent check of MPC's vectorised
     condensing (the tests require the same solution). It simulates the joint-space state s = [Δq, q̇] with
-    14x14 matrices, lifts it with loops, and forms ΦᵀQΦ explicitly. No fallback logic: it returns the raw
-    OSQP solution with its status.
+    14x14 matrices from the lag's one-period coefficients (lag.zoh_coefficients), lifts it with loops, and forms
+    ΦᵀQΦ explicitly. No fallback logic: it returns the raw OSQP solution with its status.
     """
 
     def __init__(self, n_joints: int, params: MPCParams):
@@ -451,9 +447,7 @@ class NaiveMPC:
 
     def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None):
         n, Np, Nc, tc = self.n, self.N_p, self.N_c, self.t_c
-        a = np.exp(-tc / T_m)
-        b = T_m * (1 - a)
-        c = tc - b
+        a, b, c = zoh_coefficients(T_m, tc)
         Ad = np.block([[np.eye(n), np.diag(b)], [np.zeros((n, n)), np.diag(a)]])
         Bd = np.vstack([np.diag(c), np.diag(1 - a)])
         C = np.block([[J, np.zeros((6, n))], [np.zeros((6, n)), J]])  # y = [J Δq; J q̇]
@@ -513,37 +507,3 @@ class NaiveMPC:
         return MPCResult(u=seq[0].copy(), status=status, iterations=int(res.info.iter),
                          solve_time_s=res.info.run_time, u_sequence=seq, total_time_s=time.perf_counter() - t0)
 
-
-def lag_response(T_m, qd0, u, duration: float):
-    """The joints' first-order lag (eq. 3) under a command u held for ``duration``, from velocity qd0: the
-    exact integral, (Δq, q̇ at the end). The one formula the MPC's prediction matrices, the controller's delay
-    compensation and LagJointPlant share."""
-    T_m = np.asarray(T_m, dtype=float)
-    a = np.exp(-float(duration) / T_m)
-    b = T_m * (1.0 - a)
-    return b * qd0 + (duration - b) * u, a * qd0 + (1.0 - a) * u
-
-
-class LagJointPlant:
-    """Joints as exact first-order lags (paper eq. 1) under a zero-order-hold command, with given kinematics.
-
-    A kinematic test plant for closed-loop checks of the control laws (tests, bench): the MPC's own model
-    integrated at the physics step, not the dynamic simulator (gen3_sim). ``fk_jacobian(q) -> (p, R, J)``.
-    """
-
-    def __init__(self, fk_jacobian, q0, T_m, dt: float = 0.001, qd0=None):
-        self.fk_jacobian = fk_jacobian
-        self.q = np.array(q0, dtype=float)
-        self.qd = np.zeros_like(self.q) if qd0 is None else np.array(qd0, dtype=float)
-        self.T_m = np.array(T_m, dtype=float)
-        self.dt = float(dt)
-
-    def step(self, u, duration: float) -> None:
-        """Hold u for ``duration`` (a multiple of dt), integrating exactly per step."""
-        for _ in range(int(round(duration / self.dt))):
-            dq, self.qd = lag_response(self.T_m, self.qd, u, self.dt)
-            self.q += dq
-
-    def state(self):
-        p, R, J = self.fk_jacobian(self.q)
-        return p, R, J

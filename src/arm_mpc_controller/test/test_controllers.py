@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from arm_mpc_controller.controllers import KINDS, Controller, ControllerConfig
-from arm_mpc_controller.mpc import LagJointPlant, MPCParams
+from arm_mpc_controller.mpc import MPCParams
 from arm_mpc_controller.reference import matrix_to_quat, pose_errors, rotvec_to_quat, so3_exp
+from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant
 from usv_arm_common.model import Q_HOME, load_gen3_model
 
 T_C = 0.01
@@ -37,7 +38,7 @@ def make(kind, **mpc_kw):
     return Controller(cfg, oracle_track=Track() if kind == "oracle" else None)
 
 
-def closed_loop(ctl, duration=1.5, T_m_true=0.05, delay=0.0):
+def closed_loop(ctl, duration=1.5, T_m_true=NOMINAL_T_M, delay=0.0):
     """The law on the lag plant; with ``delay`` [s] each command reaches the plant that much after its tick
     (the plant integrated in 1 ms steps)."""
     model = load_gen3_model()
@@ -121,7 +122,7 @@ def test_doing_nothing_would_be_clearly_worse():
 
 def test_the_ik_is_rate_limited_only_when_asked():
     """ik_rate_limited (cfg.ik du_max): the MPC's Δu bound on the IK too; without it, only the velocity limits."""
-    T_m = np.full(7, 0.05)
+    T_m = np.full(7, NOMINAL_T_M)
     for limited in (False, True):
         ik = {"du_max": tuple(MPCParams().du_max)} if limited else {}
         ctl = Controller(ControllerConfig(kind="ik", ik=ik))
@@ -163,7 +164,7 @@ def test_T_m_use_per_kind():
 def test_confidence_gate_falls_back_on_a_poor_estimate():
     """The observer's T_m with its std: a sure estimate is used, a poor one leaves the nominal T_m."""
     mpc, true = make("mpc"), make("mpc_true_tm")
-    nominal, estimate = 0.05, np.full(7, 0.10)
+    nominal, estimate = NOMINAL_T_M, np.full(7, 0.10)
     sure, _ = mpc._choose_T_m(estimate, np.full(7, 0.002))
     poor, src = mpc._choose_T_m(estimate, np.full(7, 0.5))
     assert src == "observer" and np.allclose(sure, 0.10, rtol=0.01)
@@ -202,14 +203,14 @@ def test_step_in_parts_equals_step(kind):
     # The node runs prepare_base before the joint state is in and prepare before T_m is: the same numbers.
     model = load_gen3_model()
     whole, parts = make(kind), make(kind)
-    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, 0.05))
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, np.full(7, NOMINAL_T_M))
     for tb in np.arange(-3.0, 0.0, T_C):
         for c in (whole, parts):
             c.add_base_sample(tb, *(a[0] for a in vessel(tb)))
     for t in np.arange(0.0, 0.5, T_C):
         for c in (whole, parts):
             c.add_base_sample(t, *(a[0] for a in vessel(t)))
-        tm = np.full(7, 0.05)
+        tm = np.full(7, NOMINAL_T_M)
         a = whole.step(t, plant.q, plant.qd, tm)
         b = parts.finish(parts.prepare(t, plant.q, plant.qd, base_view=parts.prepare_base(t)), tm)
         assert np.array_equal(a.u, b.u) and a.status == b.status
@@ -282,12 +283,12 @@ def test_mpc_command_bounds_hold_and_stay_feasible():
     p0, R0, J = model.fk_jacobian(Q_HOME)
     X_d = np.zeros((mpc.N_p, 12))
     X_d[:, 2] = 0.05  # 5 cm up over the whole horizon
-    free = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), X_d, np.zeros(7))
+    free = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, NOMINAL_T_M), X_d, np.zeros(7))
     j = int(np.argmax(np.abs(free.u)))
     lo, hi = -mpc.u_max.copy(), mpc.u_max.copy()
     (hi if free.u[j] > 0 else lo)[j] = 0.5 * free.u[j]
     mpc.reset()
-    held = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), X_d, np.zeros(7), u_bounds=(lo, hi))
+    held = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, NOMINAL_T_M), X_d, np.zeros(7), u_bounds=(lo, hi))
     assert held.status == "solved" and abs(held.u[j]) <= 0.5 * abs(free.u[j]) + 1e-3
     assert np.all(held.u_sequence <= hi + 1e-3) and np.all(held.u_sequence >= lo - 1e-3)
     # u_prev 0.5 rad/s above a bound of 0: one period can take it down by du_max only
@@ -296,7 +297,7 @@ def test_mpc_command_bounds_hold_and_stay_feasible():
     lo2, hi2 = -mpc.u_max.copy(), mpc.u_max.copy()
     hi2[j] = 0.0
     mpc.reset()
-    back = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, 0.05), np.zeros((mpc.N_p, 12)), u_prev,
+    back = mpc.solve(J, np.zeros(6), np.zeros(7), np.full(7, NOMINAL_T_M), np.zeros((mpc.N_p, 12)), u_prev,
                      u_bounds=(lo2, hi2))
     assert back.status in ("solved", "solved_inaccurate")
     assert back.u[j] == pytest.approx(0.5 - mpc.du_max[j], abs=1e-3)

@@ -4,11 +4,12 @@ import pinocchio as pin
 import pytest
 
 from arm_mpc_controller.baselines import JacobianTransposeIK, pose_error
-from arm_mpc_controller.mpc import MPC, LagJointPlant, MPCParams, NaiveMPC
+from arm_mpc_controller.mpc import MPC, MPCParams, NaiveMPC
 from arm_mpc_controller.reference import so3_log
+from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant
 from usv_arm_common.model import Q_HOME, load_gen3_model
 
-T_NOM = np.full(7, 0.05)
+T_NOM = np.full(7, NOMINAL_T_M)
 T_C = 0.01
 
 
@@ -95,14 +96,6 @@ def test_so3_log_matches_pinocchio_including_near_pi():
         assert np.allclose(pin.exp3(o), R, atol=1e-9)
         assert np.linalg.norm(o) <= np.pi + 1e-9
         assert np.allclose(o, w, atol=1e-6)
-
-
-def test_lag_plant_is_the_first_order_lag():
-    plant = LagJointPlant(lambda q: (None, None, None), np.zeros(2), [0.05, 0.1])
-    plant.step(np.array([1.0, 1.0]), 0.1)
-    assert np.allclose(plant.qd, 1 - np.exp(-0.1 / np.array([0.05, 0.1])), atol=1e-12)
-    # q = t - T (1 - exp(-t/T)) for a unit step from rest.
-    assert np.allclose(plant.q, 0.1 - np.array([0.05, 0.1]) * (1 - np.exp(-0.1 / np.array([0.05, 0.1]))))
 
 
 def test_vectorised_qp_equals_naive_loops(model):

@@ -5,6 +5,7 @@ import pytest
 from gen3_sim.builtin_motion import SinusoidalBaseMotion
 from gen3_sim.dynamics import ArmOnMovingBase
 from usv_arm_common.base_samples import BaseState
+from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit
 from usv_arm_common.rotations import rpy_matrix
 from usv_arm_common.model import load_gen3_model
 
@@ -96,12 +97,6 @@ def test_servo_holds_pose_on_still_base():
     assert np.max(np.abs(arm.q - q0)) < 1e-6 and np.max(np.abs(arm.v)) < 1e-6
 
 
-def _fit_T(t, y):
-    Ts = np.linspace(0.005, 0.2, 3901)
-    err = [np.sum((y - (1 - np.exp(-t / T))) ** 2) for T in Ts]
-    return Ts[int(np.argmin(err))]
-
-
 @pytest.mark.parametrize("q0", [None, [0.3, 0.5, -0.4, 1.9, 0.5, -0.8, 0.2]])
 def test_velocity_step_matches_true_time_constant(q0):
     for i in range(7):
@@ -111,21 +106,20 @@ def test_velocity_step_matches_true_time_constant(q0):
         T_true = arm.true_time_constants()[i]
         v_d = np.zeros(7)
         v_d[i] = 0.3
-        t, y = [], []
-        for k in range(250):
+        y = []
+        for _ in LAG_FIT_GRID:  # the sim's 1 ms steps are the fit's grid
             arm.step(v_d)
-            t.append(arm.dt * (k + 1))
             y.append(arm.v[i] / 0.3)
-        T_fit = _fit_T(np.array(t), np.array(y))
+        T_fit = lag_fit(np.array(y)[:, None])[0]
         assert abs(T_fit / T_true - 1) < 0.10, (i, T_fit, T_true)
 
 
 def test_true_time_constant_is_nominal_at_home_and_changes_with_pose():
     arm = ArmOnMovingBase()
     # the gains give each joint alone exactly 50 ms at home; the coupling through M moves it by a few %
-    assert np.allclose(arm.true_time_constants(), 0.05, rtol=0.06)
+    assert np.allclose(arm.true_time_constants(), NOMINAL_T_M, rtol=0.06)
     other = arm.true_time_constants(np.array([0.3, 0.5, -0.4, 1.9, 0.5, -0.8, 0.2]))
-    assert np.max(np.abs(other - 0.05)) > 0.005
+    assert np.max(np.abs(other - NOMINAL_T_M)) > 0.005
 
 
 def test_rolled_base_rotates_gravity():

@@ -7,6 +7,7 @@ import pytest
 
 from gen3_sim.command_path import CommandPath
 from gen3_sim.dynamics import ArmOnMovingBase, PlantErrors, command_step_response as _response
+from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit
 from usv_arm_common.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS, load_gen3_model
 
 PAYLOAD = dict(payload_mass=1.0, payload_com=(0.0, 0.0, 0.05), payload_radius=0.15)
@@ -69,17 +70,14 @@ def test_the_payload_changes_the_gravity_torque_by_m_g_r():
 
 
 def test_the_published_true_time_constant_fits_the_step_response_with_the_payload_on():
-    t = np.arange(1, 251) * 1e-3
-    Ts = np.linspace(0.005, 0.3, 2951)
-    basis = 1.0 - np.exp(-t[None, :] / Ts[:, None])
     arm = ArmOnMovingBase(plant=PlantErrors(**PAYLOAD, armature_scale=(1.2, 0.8, 1.1, 0.9, 1.25, 0.75, 1.0)))
     for _ in range(2000):  # let the integrators take up the payload's weight
         arm.step(np.zeros(7))
     true = arm.true_time_constants()
-    assert np.median(true) > 0.055  # the payload made the arm slower than the nominal 50 ms
+    assert np.median(true) > 1.1 * NOMINAL_T_M  # the payload made the arm slower than the nominal 50 ms
     for j in range(7):
-        y = _response(copy.deepcopy(arm), CommandPath(), j, 0.05, 250)
-        fit = Ts[int(np.argmin(np.sum((basis - y[None, :]) ** 2, axis=1)))]
+        y = _response(copy.deepcopy(arm), CommandPath(), j, 0.05, LAG_FIT_GRID.size)  # 1 ms steps: the fit's grid
+        fit = lag_fit(y[:, None])[0]
         assert abs(fit / true[j] - 1) < 0.10, (j, fit, true[j])
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from uncertainty_observer.observer import (ObserverParams, TimeConstantObserver, first_order_fit,
                                            implicit_correction)
+from usv_arm_common.lag import NOMINAL_T_M
 
 DT, TC = 1e-3, 0.01
 T7 = np.array([0.04, 0.06, 0.05, 0.08, 0.03, 0.07, 0.05])
@@ -102,7 +103,7 @@ def test_no_excitation_holds_nominal_and_says_it_knows_nothing():
         obs2.update(j * DT, np.zeros(7))
         if j % 10 == 0:
             obs2.command(j * DT, np.zeros(7))
-    assert np.all(obs2.T_m == 0.05) and np.all(obs2.T_m_std == obs2.p.T_max)
+    assert np.all(obs2.T_m == NOMINAL_T_M) and np.all(obs2.T_m_std == obs2.p.T_max)
     assert obs2.counters.periods_updated == 0 and obs2.counters.switches == 0
 
 
@@ -113,7 +114,7 @@ def test_held_commands_are_not_switches():
         if j % 10 == 0:
             obs.command(j * DT, np.full(7, 0.1))  # the same command re-sent
     assert obs.counters.switches == 1  # the first (from rest) only
-    assert np.all(obs.T_m == 0.05)
+    assert np.all(obs.T_m == NOMINAL_T_M)
 
 
 def test_bad_samples_and_commands_are_counted_and_ignored():

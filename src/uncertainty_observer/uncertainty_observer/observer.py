@@ -1,4 +1,4 @@
-"""Online estimation of each joint's first-order time constant T_m (pure: numpy and the shared model's lag fit, no rclpy).
+"""Online estimation of each joint's first-order time constant T_m (pure: numpy and usv_arm_common, no rclpy).
 
 Model (paper eq. 1, 3): joint i follows its command q̇_d,i as the lag 1/(1 + T_m,i s). The real joint (a PI
 velocity servo, gen3_sim.dynamics; on a Gen3 the drive's own loop) adds what the lag does not model: the
@@ -64,6 +64,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit
+from usv_arm_common.model import ACCELERATION_LIMITS
+
 N_JOINTS = 7
 ESTIMATORS = ("tick_fit", "paper")
 
@@ -81,11 +84,11 @@ class ObserverParams:
     lambda0: float = 2.0  # eq. (4) gains, recursive form; standard set (2, 1.5, 1.1)
     lambda1: float = 1.5
     lambda2: float = 1.1
-    L: tuple = tuple(default_L([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0], 0.01))
+    L: tuple = tuple(default_L(ACCELERATION_LIMITS, 0.01))  # the Gen3's a_max / the default T_min
     t_c: float = 0.01  # s, control period (the paper's estimator: the period eq. 3 spans)
     T_min: float = 0.01  # s, physical range of T_m
     T_max: float = 0.5
-    T_m_nominal: float = 0.05  # s, start value (and the prior of the tick fit)
+    T_m_nominal: float = NOMINAL_T_M  # s, start value (and the prior of the tick fit)
     command_delay_s: float = 0.0  # s, stamp to effect of a command (the robot's command latency)
     estimate_delay: bool = True  # refine the delay online within ±delay_search_s
     delay_search_s: float = 0.004
@@ -178,10 +181,8 @@ def implicit_correction(p, A, B, C, iterations: int = 60):
 def first_order_fit(Theta) -> np.ndarray:
     """Per joint i, the T of the lag closest in least squares to joint i's velocity after a unit step in its own
     command, for the coupled joints v̇ = Θ (u − v): y_i(t) = [I − e^{−Θt}]_ii (one eigendecomposition, then
-    usv_arm_common.model.lag_fit, the definition the simulator's true T_m uses). NaN where Θ is not a stable coupling
+    usv_arm_common.lag.lag_fit, the definition the simulator's true T_m uses). NaN where Θ is not a stable coupling
     (an eigenvalue with real part <= 0)."""
-    from usv_arm_common.model import LAG_FIT_GRID, lag_fit
-
     lam, V = np.linalg.eig(np.asarray(Theta, dtype=float))
     n = lam.size
     if not np.all(np.isfinite(lam)) or np.any(lam.real <= 0):

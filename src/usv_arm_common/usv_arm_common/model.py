@@ -20,49 +20,20 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .lag import LAG_FIT_GRID, lag_fit  # noqa: F401  (re-exported; their home is lag.py)
+
 PACKAGE = "usv_arm_common"
 URDF_NAME = "gen3_7dof.urdf"
 END_EFFECTOR_FRAME = "end_effector_link"
 
-# Joint accelerations are not in the URDF; these are Kinova's user-guide figures (r9.1), see
-# ../shared/reference/gen3_7dof_figures.md §3. Controllers take their own bounds from parameters
-# and fall back to these.
+# The Gen3's joint limits, stated once: the controllers' and the observer's defaults are taken from here (the
+# nodes pass their own bounds from parameters).
+# Velocity [rad/s]: the URDF's <limit velocity>, as a constant so that the pure cores need not parse the URDF
+# (test_model.py holds it equal to the URDF's, which Gen3Model.velocity_limits reads).
+VELOCITY_LIMITS = np.array([1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218])
+# Acceleration [rad/s^2]: not in the URDF; Kinova's user-guide figures (r9.1), see
+# ../shared/reference/gen3_7dof_figures.md §3.
 ACCELERATION_LIMITS = np.array([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0])
-
-# The paper's joint model is the lag 1/(1 + T_m s). A coupled joint's step response is not one lag; its T_m is
-# the lag closest to it in least squares over its first 0.25 s (5 nominal T_m) at the 1 kHz loop: the simulator's
-# true T_m and the observer's estimate are both defined so (lag_fit).
-LAG_FIT_GRID = np.arange(1, 251) * 1e-3
-
-
-def lag_fit(y) -> np.ndarray:
-    """Per column j of y (len(LAG_FIT_GRID) × n, a unit-step response sampled on LAG_FIT_GRID), the T of the lag
-    1 − e^{−t/T} closest to it in least squares: golden-section search on T in [5 ms, 1 s], all columns at once
-    (the bracket shrinks to 0.618^28 of 1 s: 1.4 us)."""
-    y = np.asarray(y, dtype=float)
-    n = y.shape[1]
-    t = LAG_FIT_GRID[:, None]
-
-    def cost(T):
-        return np.sum((y - (1.0 - np.exp(-t / T))) ** 2, axis=0)
-
-    lo, hi = np.full(n, 0.005), np.full(n, 1.0)
-    g = (5.0 ** 0.5 - 1.0) / 2.0
-    a, b = hi - g * (hi - lo), lo + g * (hi - lo)
-    fa, fb = cost(a), cost(b)
-    for _ in range(28):
-        left = fa < fb  # the minimum is in [lo, b]: b becomes hi, a becomes b, a new a
-        hi = np.where(left, b, hi)
-        lo = np.where(left, lo, a)
-        keep = np.where(left, a, b)  # the interior point that stays, with its cost
-        f_keep = np.where(left, fa, fb)
-        new = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-        f_new = cost(new)
-        a = np.where(left, new, keep)
-        b = np.where(left, keep, new)
-        fa = np.where(left, f_new, f_keep)
-        fb = np.where(left, f_keep, f_new)
-    return 0.5 * (lo + hi)
 
 # The limits of ros2_kortex's stock driver (kortex_description/arms/gen3/7dof/config/joint_limits.yaml), which
 # ../shared/reference/gen3_7dof_figures.md §3 quotes: 50 deg/s on every joint; 1 rad/s^2 on
