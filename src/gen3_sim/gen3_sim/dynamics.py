@@ -60,7 +60,8 @@ import numpy as np
 import pinocchio as pin
 
 from usv_arm_common.base_samples import GRAVITY, BaseState
-from usv_arm_common.model import LAG_FIT_GRID, Gen3Model, lag_fit, load_gen3_model
+from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit
+from usv_arm_common.model import Gen3Model, load_gen3_model
 from usv_arm_common.rotations import cross as _cross, rpy_matrix
 
 
@@ -158,7 +159,7 @@ class ArmOnMovingBase:
         dt: float = 0.001,
         base_offset_xyz=(0.0, 0.0, 0.3),
         base_offset_rpy=(0.0, 0.0, 0.0),
-        T_m=0.05,
+        T_m=NOMINAL_T_M,
         T_i=1.0,
         armature=None,
         soft_limit_time: float = 0.1,

@@ -20,8 +20,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .lag import LAG_FIT_GRID, lag_fit  # noqa: F401  (re-exported; their home is lag.py)
-
 PACKAGE = "usv_arm_common"
 URDF_NAME = "gen3_7dof.urdf"
 END_EFFECTOR_FRAME = "end_effector_link"
