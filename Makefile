@@ -3,6 +3,8 @@
 SHELL := /bin/bash
 PY := .venv/bin/python
 VENV_STAMP := .venv/.requirements-installed
+# The ROS 2 Jazzy wheels are built for Python 3.11: python3.11 if it is on PATH, else python3 (checked below).
+BOOTSTRAP_PY ?= $(shell command -v python3.11 || command -v python3)
 # Every test run gets its own DDS domain and stays on this host, so tests never hear other processes.
 TEST_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$$(( ($$$$ % 200) + 1 ))
 
@@ -11,7 +13,9 @@ TEST_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$$(( ($$$$ % 2
 setup: $(VENV_STAMP) build
 
 $(VENV_STAMP): requirements.txt
-	test -x $(PY) || python3 -m venv .venv
+	test -x $(PY) || { $(BOOTSTRAP_PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' \
+	  || { echo "make setup: '$(BOOTSTRAP_PY)' is not Python 3.11, which the ROS 2 Jazzy wheels need; install it or run make BOOTSTRAP_PY=/path/to/python3.11" >&2; exit 2; }; \
+	  $(BOOTSTRAP_PY) -m venv .venv; }
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
 	touch $@
