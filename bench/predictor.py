@@ -36,7 +36,7 @@ for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controll
     sys.path.insert(0, str(ROOT / "src" / pkg))
 
 from arm_mpc_controller.predictor import PredictorParams, make_predictor  # noqa: E402
-from arm_mpc_controller.reference import matrix_to_quat, quat_conj, quat_mul, quat_to_rotvec  # noqa: E402
+from usv_arm_common.rotations import matrix_to_quat, quat_conj, quat_mul, quat_to_matrix, quat_to_rotvec  # noqa: E402
 
 NBP_CSV = ROOT.parent / "shared" / "data" / "vessel_motion" / "nbp1406_seapath" / "NBP1406_seap_attitude.csv"
 NBP_ARGS = ["--time-col", "unix_time_s", "--roll-col", "roll_deg", "--pitch-col", "pitch_deg",
@@ -84,7 +84,7 @@ def evaluate(track, params: PredictorParams, horizons, t_c: float, duration: flo
             pred = pr.predict(tk, tk + H)
             n_pred += 1
             tr = track.sample(tk + H)
-            R_true = _quat_R(tr["quat"])
+            R_true = quat_to_matrix(tr["quat"])
             qp = np.array([matrix_to_quat(R) for R in pred.R])
             rot_err = quat_to_rotvec(quat_mul(quat_conj(tr["quat"]), qp))
             e_pose.append(np.hstack([pred.p - tr["p"], rot_err]))
@@ -107,12 +107,6 @@ def evaluate(track, params: PredictorParams, horizons, t_c: float, duration: flo
                                           else "mps"))] = [float(np.sqrt(mse[j, :3].sum())) for j in range(H.size)]
         out[kind] = res
     return out
-
-
-def _quat_R(q):
-    from arm_mpc_controller.reference import quat_to_matrix
-
-    return quat_to_matrix(q)
 
 
 def table(results: dict, horizons) -> str:

@@ -219,8 +219,9 @@ def load_panel(arg: str, times: np.ndarray, seconds: float, world: str | None = 
     """The geometry of one run at each frame time."""
     import pinocchio as pin
 
-    from experiment.metrics import TRUTH_POSE_TOPIC, read_recording, tilt_angle
+    from experiment.metrics import TRUTH_POSE_TOPIC, read_recording
     from usv_arm_common.model import load_gen3_model
+    from usv_arm_common.rotations import tilt_angle
 
     run_dir, mcap = find_mcap(arg)
     try:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from usv_arm_common.rotations import matrix_to_rpy, quat_to_matrix, rotation_angle, slerp, tilt_angle
+
 EE_TOPIC = "/arm/end_effector_pose"
 REF_TOPIC = "/arm/reference_pose"
 TM_TOPIC = "/uncertainty_observer/time_constants"
@@ -23,37 +25,6 @@ BASE_POSE_TOPIC = "/usv/pose"          # what the controllers saw: the estimator
 TRUTH_POSE_TOPIC = "/usv/truth/pose"   # the vessel's true pose (the player's ground truth)
 
 
-def _quat_to_R(q: np.ndarray) -> np.ndarray:
-    """(N, 4) xyzw quaternions -> (N, 3, 3) rotation matrices."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    x, y, z, w = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=1,
-    )
-
-
-def rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Angle (rad) of each rotation in (N, 3, 3), robust near 0 and pi."""
-    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    # arccos loses precision near 0; use the skew part there (|sin| from the antisymmetric part).
-    s = 0.5 * np.linalg.norm(
-        np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1), axis=1
-    )
-    return np.arctan2(s, c)
-
-
-def roll_pitch(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Roll and pitch (rad, ZYX convention) of (N, 3, 3) rotations: the attitude in C_h that the paper plots."""
-    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    return roll, pitch
-
-
 @dataclass
 class PoseSeries:
     t: np.ndarray  # s (sim time)
@@ -62,7 +33,7 @@ class PoseSeries:
 
     @property
     def R(self) -> np.ndarray:
-        return _quat_to_R(self.quat)
+        return quat_to_matrix(self.quat)
 
 
 @dataclass
@@ -296,8 +267,6 @@ def saturated_command_pct(rec: RunRecording, u_max, warmup_s: float = 0.0, tol: 
 
 def slerp_series(t_src: np.ndarray, q_src: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(N, 4) xyzw quaternions of a series interpolated at times t (slerp; clamped at the ends)."""
-    from usv_motion_player.base_motion import slerp
-
     i = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 2)
     dt = t_src[i + 1] - t_src[i]
     u = np.clip((t - t_src[i]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)
@@ -312,10 +281,9 @@ def pose_estimate_errors(t, p, quat, t_true, p_true, quat_true) -> dict:
     inside = (t >= t_true[0]) & (t <= t_true[-1])
     t, p, quat = t[inside], p[inside], quat[inside]
     pt = np.stack([np.interp(t, t_true, p_true[:, k]) for k in range(3)], axis=1)
-    R, Rt = _quat_to_R(quat), _quat_to_R(slerp_series(t_true, quat_true, t))
-    z, zt = R[:, :, 2], Rt[:, :, 2]
-    tilt = np.arctan2(np.linalg.norm(np.cross(z, zt), axis=1), np.einsum("ij,ij->i", z, zt))
-    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0]) - np.arctan2(Rt[:, 1, 0], Rt[:, 0, 0])
+    R, Rt = quat_to_matrix(quat), quat_to_matrix(slerp_series(t_true, quat_true, t))
+    tilt = tilt_angle(R, Rt)
+    yaw = matrix_to_rpy(R)[:, 2] - matrix_to_rpy(Rt)[:, 2]
     yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
     return {"t": t, "position": np.linalg.norm(p - pt, axis=1), "heave": p[:, 2] - pt[:, 2], "tilt": tilt,
             "heading": yaw, "attitude_full": rotation_angle(np.einsum("nji,njk->nik", Rt, R))}
@@ -339,13 +307,6 @@ def base_estimate_rms(rec: RunRecording, warmup_s: float) -> dict:
             "heading_deg": math.degrees(rms(e["heading"]))}
 
 
-def tilt_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """(N,) angle between the z axes of two rotation series [rad]: the plate normal's tilt against the
-    reference's, roll and pitch together without yaw (what the paper's Fig. 3 shows)."""
-    za, zb = R_a[:, :, 2], R_b[:, :, 2]
-    return np.arctan2(np.linalg.norm(np.cross(za, zb), axis=1), np.einsum("ij,ij->i", za, zb))
-
-
 def sensing_floor(ref: PoseSeries, est: PoseSeries, truth: PoseSeries) -> dict:
     """What a perfect arm would still miss by: the plate placed exactly on the reference as the controller sees
     it from the estimated vessel pose (T_true · T_est⁻¹ · T_ref), at each reference stamp within both series.
@@ -356,7 +317,7 @@ def sensing_floor(ref: PoseSeries, est: PoseSeries, truth: PoseSeries) -> dict:
     k = np.searchsorted(ref.t, t)
     p_e, R_e = est.p[i], est.R[i]
     p_t = np.stack([np.interp(t, truth.t, truth.p[:, d]) for d in range(3)], axis=1)
-    R_t = _quat_to_R(slerp_series(truth.t, truth.quat, t))
+    R_t = quat_to_matrix(slerp_series(truth.t, truth.quat, t))
     p_ref, R_ref = ref.p[k], ref.R[k]
     D = np.einsum("nij,nkj->nik", R_t, R_e)   # R_true R_estᵀ
     p_act = np.einsum("nij,nj->ni", D, p_ref - p_e) + p_t

@@ -5,7 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import RunRecording, roll_pitch, scored_ticks, task_reference, tracking_errors
+from usv_arm_common.rotations import matrix_to_rpy
+
+from .metrics import RunRecording, scored_ticks, task_reference, tracking_errors
 
 
 def _plt():
@@ -38,7 +40,7 @@ def plot_attitude(runs: dict[tuple[str, str], RunRecording], path: Path) -> None
             if rec is None:
                 ax.set_visible(False)
                 continue
-            roll, pitch = roll_pitch(rec.ee.R)
+            roll, pitch, _ = matrix_to_rpy(rec.ee.R).T
             ax.plot(rec.ee.t, np.degrees(roll), lw=0.7, label="roll")
             ax.plot(rec.ee.t, np.degrees(pitch), lw=0.7, label="pitch")
             ax.axhline(0.0, color="k", lw=1.0, label="desired")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from usv_arm_common.base_samples import BaseState
+from usv_arm_common.rotations import quat_to_matrix, rotation_quat_xyzw
 from gen3_sim.sensors import GnssSpec, HullImu, ImuSpec, RtkGnss
 from usv_motion_player.base_motion import load_base_motion
 from usv_motion_player.estimator import EstimatorParams, UsvStateEstimator
@@ -28,10 +29,8 @@ def track():
 
 
 def _truth(track, t):
-    from experiment.metrics import _quat_to_R
-
     s = track.sample(t)
-    return BaseState(p=s["p"], R=_quat_to_R(s["quat"][None])[0], v_body=s["v_body"], w_body=s["w_body"],
+    return BaseState(p=s["p"], R=quat_to_matrix(s["quat"]), v_body=s["v_body"], w_body=s["w_body"],
                      a_body=s["a_body"], dw_body=s["dw_body"])
 
 
@@ -52,12 +51,9 @@ def replay(track, duration, gnss=True, dropouts=(), initial_rpy=None, seed=1):
         s = imu.sample(_truth(track, imu.next_measured_ns() * 1e-9))
         o = est.imu(s.stamp_ns, s.gyro, s.accel)
         assert np.all(np.isfinite(o.p)) and np.all(np.isfinite(o.R))
-        import pinocchio as pin
-
-        qq = pin.Quaternion(o.R)
         t.append(o.stamp_ns * 1e-9)
         p.append(o.p)
-        q.append((qq.x, qq.y, qq.z, qq.w))
+        q.append(rotation_quat_xyzw(o.R))
     return pose_estimate_errors(np.array(t), np.array(p), np.array(q), track.t, track.p, track.quat), est
 
 

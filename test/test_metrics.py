@@ -2,8 +2,8 @@
 estimate's error carried to the plate, and the tilt leaves yaw out."""
 import numpy as np
 
-from experiment.metrics import PoseSeries, sensing_floor, tilt_angle
-from arm_mpc_controller.reference import matrix_to_quat, rotvec_to_quat, so3_exp
+from experiment.metrics import PoseSeries, sensing_floor
+from usv_arm_common.rotations import matrix_to_quat, rotvec_to_quat, so3_exp, tilt_angle
 
 
 def _series(t, p, rotvecs):

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .reference import quat_conj, quat_mul, quat_normalize, quat_to_matrix, quat_to_rotvec, rotvec_to_quat
+from usv_arm_common.rotations import (matrix_to_quat, quat_conj, quat_mul, quat_normalize, quat_to_matrix,
+                                      quat_to_rotvec, rotvec_to_quat, skew)
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
@@ -76,11 +77,8 @@ class PredictorParams:
 
 def _right_jacobian(phi: np.ndarray) -> np.ndarray:
     """SO(3) right Jacobian J_r(φ) for each row of φ (N, 3): body rate ω = J_r(φ) φ̇ for R = R_mean·exp(φ)."""
-    n = phi.shape[0]
     th = np.linalg.norm(phi, axis=1)
-    K = np.zeros((n, 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    K = skew(phi)
     small = th < 1e-6
     ths = np.where(small, 1.0, th)
     a = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
@@ -207,7 +205,7 @@ class Predictor:
             raise RuntimeError(f"{self.name} predictor: no base sample yet")
         times = np.atleast_1d(np.asarray(times, dtype=float))
         pred = self._predict(float(t), times)
-        self._pending.append((float(times[-1]), pred.p[-1].copy(), _matrix_quat(pred.R[-1])))
+        self._pending.append((float(times[-1]), pred.p[-1].copy(), matrix_to_quat(pred.R[-1])))
         self._score_pending()
         return pred
 
@@ -274,12 +272,6 @@ class Predictor:
         return {"n": n, "rmse": rmse, "nrmse": nrmse, "nrmse_overall": overall,
                 "rmse_position": float(np.sqrt(np.sum(self._err_sq[:3]) / n)),
                 "rmse_attitude": float(np.sqrt(np.sum(self._err_sq[3:]) / n))}
-
-
-def _matrix_quat(R):
-    from .reference import matrix_to_quat
-
-    return matrix_to_quat(R)
 
 
 class HoldPredictor(Predictor):

@@ -9,8 +9,6 @@ axes, where base_link is where the predictor says it will be (T_world_base = T_w
 R_0 is the current end-effector rotation in base_link. The velocities are those of the reference *as seen from
 the moving base* (what the arm itself must produce):
     ṗ_ref_b = R_bᵀ(ṗ_ref_w − ṗ_b) − ω_b × p_ref_b,    ω_ref_b = R_bᵀ ω_ref_w − ω_b   (ω_b in base_link axes).
-
-Also the small SO(3)/quaternion helpers the package shares (quaternions are ``xyzw`` as in ROS messages).
 """
 from __future__ import annotations
 
@@ -18,153 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# --------------------------------------------------------------------------------------------
-# Rotation helpers (vectorised where the predictor needs it)
-# --------------------------------------------------------------------------------------------
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def quat_normalize(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
-def _components(q):
-    """The four components of xyzw quaternion(s) along the last axis (what np.moveaxis(q, -1, 0) unpacks to,
-    without its ~10 us of axis bookkeeping: the predictor calls this thousands of times per sim second)."""
-    q = np.asarray(q, dtype=float)
-    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of xyzw quaternions (broadcasts over leading axes)."""
-    ax, ay, az, aw = _components(a)
-    bx, by, bz, bw = _components(b)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    q = np.array(q, dtype=float)
-    q[..., :3] *= -1.0
-    return q
-
-
-def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """xyzw quaternion(s) -> rotation vector(s), angle in [0, pi]."""
-    q = np.asarray(q, dtype=float)
-    q = np.where(q[..., 3:4] < 0.0, -q, q)  # shortest rotation
-    v = q[..., :3]
-    s = np.linalg.norm(v, axis=-1)
-    angle = 2.0 * np.arctan2(s, q[..., 3])
-    # angle/s -> 2/w as s -> 0 (first-order series keeps tiny rotations exact)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / np.maximum(q[..., 3], 1e-12))
-    return v * scale[..., None]
-
-
-def rotvec_to_quat(r: np.ndarray) -> np.ndarray:
-    r = np.asarray(r, dtype=float)
-    th = np.linalg.norm(r, axis=-1)
-    half = 0.5 * th
-    with np.errstate(invalid="ignore", divide="ignore"):
-        k = np.where(th > 1e-12, np.sin(half) / np.where(th > 1e-12, th, 1.0), 0.5 - th**2 / 48.0)
-    return np.concatenate([r * k[..., None], np.cos(half)[..., None]], axis=-1)
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = _components(quat_normalize(q))
-    R = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )
-    return R.reshape(R.shape[:-1] + (3, 3))
-
-
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> xyzw quaternion (Shepperd's method, w >= 0)."""
-    R = np.asarray(R, dtype=float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s])
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s])
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s])
-    q = q / np.linalg.norm(q)
-    return -q if q[3] < 0 else q
-
-
-def so3_exp(r: np.ndarray) -> np.ndarray:
-    return quat_to_matrix(rotvec_to_quat(r))
-
-
-def so3_log(R) -> np.ndarray:
-    """Rotation vector(s) of rotation matrix(es) R (..., 3, 3) -> (..., 3); exact near 0 and near pi.
-
-    Vectorised so a whole horizon of references (log(R_ref(k) R_0ᵀ)) costs one call.
-    """
-    R = np.asarray(R, dtype=float)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos)
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    sin = np.sin(theta)
-    small = theta < 1e-6
-    # theta / (2 sin theta), with its series near 0 (avoids 0/0).
-    scale = np.where(small, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
-    out = scale[..., None] * w
-    near_pi = theta > np.pi - 1e-3
-    if np.any(near_pi):
-        # There w -> 0 carries no axis: use (R + Rᵀ)/2 - cos I = (1 - cos) a aᵀ and the sign of w.
-        Rp = R[near_pi]
-        S = (Rp + np.swapaxes(Rp, -1, -2)) / 2.0 - cos[near_pi][..., None, None] * np.eye(3)
-        j = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
-        col = np.take_along_axis(S, j[:, None, None], axis=-1)[..., 0]
-        axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
-        sign = np.where(np.sum(axis * w[near_pi], axis=-1) < 0, -1.0, 1.0)
-        out[near_pi] = (sign * theta[near_pi])[:, None] * axis
-    return out
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rpy_to_matrix(rpy) -> np.ndarray:
-    """Fixed-axis roll-pitch-yaw (URDF convention): R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp = np.cos(r), np.sin(r), np.cos(p), np.sin(p)
-    Rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    Ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])
-    return rot_z(y) @ Ry @ Rx
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Angle of a rotation matrix in [0, pi] (clipped for round-off)."""
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)))
-
+from usv_arm_common.rotations import rot_z, rotation_angle, rpy_matrix, so3_log
 
 # --------------------------------------------------------------------------------------------
 # World reference
@@ -229,9 +81,7 @@ class WorldReference:
             if usv_v is not None:
                 v = v + np.asarray(usv_v, dtype=float).reshape(n, 3)
         yaw = (th if pr.yaw_mode == "follow" else np.zeros(n)) + pr.yaw_offset
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        R = np.zeros((n, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = cy, -sy, sy, cy, 1.0
+        R = rot_z(yaw)
         w = np.zeros((n, 3))
         if pr.yaw_mode == "follow":
             w[:, 2] = omega
@@ -252,7 +102,7 @@ class BaseOffset:
 
     @classmethod
     def from_xyz_rpy(cls, xyz, rpy=(0.0, 0.0, 0.0)) -> "BaseOffset":
-        return cls(np.asarray(xyz, dtype=float).reshape(3), rpy_to_matrix(rpy))
+        return cls(np.asarray(xyz, dtype=float).reshape(3), rpy_matrix(rpy, product=True))
 
 
 def base_frames(usv_p, usv_R, usv_v_world, usv_w_body, offset: BaseOffset):
@@ -291,4 +141,5 @@ def build_X_d(p_rb, R_rb, v_rb, w_rb, R_0) -> np.ndarray:
 
 def pose_errors(p, R, p_ref, R_ref) -> tuple[float, float]:
     """Errors in world: |p − p_ref| (m) and the angle of R_refᵀR (rad)."""
-    return float(np.linalg.norm(np.asarray(p) - np.asarray(p_ref))), rotation_angle(np.asarray(R_ref).T @ R)
+    return (float(np.linalg.norm(np.asarray(p) - np.asarray(p_ref))),
+            float(rotation_angle(np.asarray(R_ref).T @ np.asarray(R))))

@@ -4,7 +4,7 @@ import pinocchio as pin
 import pytest
 
 from arm_mpc_controller.baselines import DampedLeastSquaresIK, JacobianTransposeIK, pose_error, scale_to_limits
-from arm_mpc_controller.reference import so3_log
+from usv_arm_common.rotations import so3_log
 from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant
 from usv_arm_common.model import Q_HOME, load_gen3_model
 

@@ -5,7 +5,7 @@ import pytest
 
 from arm_mpc_controller.command_interfaces import tool_twist, trajectory_points
 from arm_mpc_controller.controllers import Plan
-from arm_mpc_controller.reference import so3_log
+from usv_arm_common.rotations import so3_log
 from usv_arm_common.model import Q_HOME, load_gen3_model
 
 MODEL = load_gen3_model()

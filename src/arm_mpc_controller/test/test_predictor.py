@@ -5,7 +5,8 @@ import pytest
 
 from arm_mpc_controller.predictor import (ARPredictor, ConstantVelocityPredictor, HoldPredictor, OraclePredictor,
                                           PredictorParams, make_predictor)
-from arm_mpc_controller.reference import quat_conj, quat_mul, quat_to_rotvec, rotvec_to_quat
+from usv_arm_common.rotations import (matrix_to_quat, quat_conj, quat_mul, quat_to_matrix, quat_to_rotvec,
+                                      rotvec_to_quat)
 
 T_C, N_P = 0.01, 20  # horizon end 0.2 s
 
@@ -33,17 +34,12 @@ def run(pred, duration=40.0, noise=0.002, seed=3):
         if t >= 5.0 and t + N_P * T_C < duration:
             out = pred.predict(t, t + T_C * np.arange(1, N_P + 1))
             pt, rt = waves(np.array([t + N_P * T_C]))
-            q_pred = _quat(out.R[-1])
+            q_pred = matrix_to_quat(out.R[-1])
             r_err = quat_to_rotvec(quat_mul(quat_conj(rotvec_to_quat(rt[0])), q_pred))
             errs.append(np.concatenate([out.p[-1] - pt[0], r_err]))
             true.append(np.concatenate([pt[0], rt[0]]))
     errs, true = np.array(errs), np.array(true)
     return np.sqrt(np.mean(errs**2, axis=0)) / np.std(true, axis=0)
-
-
-def _quat(R):
-    from arm_mpc_controller.reference import matrix_to_quat
-    return matrix_to_quat(R)
 
 
 def test_ar_predicts_sum_of_sines_02s_ahead_with_small_nrmse():
@@ -80,8 +76,8 @@ def test_velocities_are_consistent_with_predicted_poses():
     fine = pred.predict(t, np.concatenate([times - h, times + h]))
     dp_pred = (fine.p[N_P:] - fine.p[:N_P]) / (2 * h)
     assert np.allclose(out.v_world, dp_pred, atol=0.01 * np.max(np.abs(dp_pred)))
-    w_pred = np.array([quat_to_rotvec(quat_mul(quat_conj(_quat(fine.R[k])), _quat(fine.R[N_P + k]))) / (2 * h)
-                       for k in range(N_P)])
+    q_fine = np.array([matrix_to_quat(R) for R in fine.R])
+    w_pred = quat_to_rotvec(quat_mul(quat_conj(q_fine[:N_P]), q_fine[N_P:])) / (2 * h)
     assert np.allclose(out.w_body, w_pred, atol=0.02 * np.max(np.abs(w_pred)))
     # ... and close to the true motion's (the prediction error grows along the horizon)
     dP = (waves(times + h)[0] - waves(times - h)[0]) / (2 * h)
@@ -96,7 +92,7 @@ def test_constant_velocity_uses_twist_and_hold_stays():
     out = cv.predict(0.0, [0.2])
     assert np.allclose(out.p[0], [1.0, 2.2, 3.0])
     assert np.allclose(out.v_world[0], [0.0, 1.0, 0.0])
-    yaw = quat_to_rotvec(_quat(out.R[0]))[2]
+    yaw = quat_to_rotvec(matrix_to_quat(out.R[0]))[2]
     assert yaw == pytest.approx(np.pi / 2 + 0.1)
     out = hold.predict(0.0, [0.2])
     assert np.allclose(out.p[0], [1.0, 2.0, 3.0]) and np.allclose(out.v_world, 0.0)
@@ -166,7 +162,6 @@ def test_twist_velocity_model_predicts_velocities_better_than_differentiated_pos
 
 
 def _R(r):
-    from arm_mpc_controller.reference import quat_to_matrix
     return quat_to_matrix(rotvec_to_quat(r))
 
 
@@ -223,7 +218,8 @@ def test_predictions_on_noisy_estimated_motion_stay_bounded(kind, velocity_model
             assert np.all(np.isfinite(out.w_body))
             pt, rt = waves(times)
             worst_p = max(worst_p, float(np.max(np.linalg.norm(out.p - pt, axis=1))))
-            r_err = [quat_to_rotvec(quat_mul(quat_conj(rotvec_to_quat(rt[j])), _quat(out.R[j]))) for j in range(N_P)]
+            q_out = np.array([matrix_to_quat(R) for R in out.R])
+            r_err = quat_to_rotvec(quat_mul(quat_conj(rotvec_to_quat(rt)), q_out))
             worst_r = max(worst_r, float(np.max(np.linalg.norm(r_err, axis=1))))
             worst_v = max(worst_v, float(np.max(np.linalg.norm(out.v_world - _wave_twist(times)[0], axis=1))))
     # the motion spans ±0.5 m and ±3° and reaches ~0.7 m/s; the estimate's own error reaches ~4 cm

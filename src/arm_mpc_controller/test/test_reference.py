@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from arm_mpc_controller.reference import (BaseOffset, ReferenceParams, WorldReference, base_frames, build_X_d,
-                                          pose_errors, quat_to_matrix, reference_in_base, rot_z, rotvec_to_quat,
-                                          so3_exp, so3_log)
+                                          pose_errors, reference_in_base)
+from usv_arm_common.rotations import quat_to_matrix, rot_z, rotvec_to_quat, so3_exp, so3_log
 
 Q_HOME_EE_BASE = np.array([0.5, 0.0, 0.5])  # the home configuration's end effector in base_link
 

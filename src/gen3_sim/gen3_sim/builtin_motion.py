@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from usv_arm_common.base_samples import BaseState
-from usv_arm_common.rotations import rpy_matrix
+from usv_arm_common.rotations import euler_rates_to_body, rpy_matrix
 
 DOF_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -33,19 +33,6 @@ class SinusoidalBaseMotion:
 
     def state(self, t: float) -> BaseState:
         x, dx, ddx = self.dof(t)
-        (r, p, _), (dr, dp, dy) = x[3:], dx[3:]
         R = rpy_matrix(x[3:])
-        # Body rates of Z-Y-X Euler angles: w = E(r, p) [dr, dp, dy].
-        sr, cr, sp, cp = np.sin(r), np.cos(r), np.sin(p), np.cos(p)
-        E = np.array([[1.0, 0.0, -sp], [0.0, cr, sr * cp], [0.0, -sr, cr * cp]])
-        dE = np.array(
-            [
-                [0.0, 0.0, -cp * dp],
-                [0.0, -sr * dr, cr * dr * cp - sr * sp * dp],
-                [0.0, -cr * dr, -sr * dr * cp - cr * sp * dp],
-            ]
-        )
-        eta_d, eta_dd = dx[3:], ddx[3:]
-        w = E @ eta_d
-        dw = dE @ eta_d + E @ eta_dd
+        w, dw = euler_rates_to_body(x[3:], dx[3:], ddx[3:])
         return BaseState(p=x[:3].copy(), R=R, v_body=R.T @ dx[:3], w_body=w, a_body=R.T @ ddx[:3], dw_body=dw)

@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 
-from usv_arm_common.rotations import matrix_quat_xyzw
+from usv_arm_common.rotations import matrix_quat_xyzw, quat_xyzw_matrix, rpy_matrix
 
 DECK_SIZE = (2.5, 1.5, 0.05)    # m: a box for the deck around the usv origin, its top at z = 0
 LINK_RADIUS = 0.04              # m: the cylinders drawn for the links (the Gen3's links are 7-10 cm across)
@@ -93,7 +93,7 @@ class TransformTree:
         self.data = self.model.createData()
         self.chain = _body_chain(self.model)
         self.base_xyz = np.asarray(base_offset_xyz, dtype=float)
-        self.base_quat = matrix_quat_xyzw(pin.rpy.rpyToMatrix(*np.asarray(base_offset_rpy, dtype=float)))
+        self.base_quat = matrix_quat_xyzw(rpy_matrix(base_offset_rpy))  # the offset the dynamics is built with
         self.world, self.usv = world_frame, usv_frame
         self.root = self.model.frames[1].name  # base_link
 
@@ -152,7 +152,7 @@ _IDENTITY = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 def _axes(t_ns: int, ns: str, p, quat, length: float, alpha: float) -> list[dict]:
     """Three arrows (x red, y green, z blue) for a frame's pose in world."""
-    R = pin.Quaternion(float(quat[3]), float(quat[0]), float(quat[1]), float(quat[2])).toRotationMatrix()
+    R = quat_xyzw_matrix(*(float(v) for v in quat))
     p = np.asarray(p, dtype=float)
     out = []
     for k, col in enumerate(((1, 0, 0), (0, 0.8, 0), (0, 0.3, 1))):

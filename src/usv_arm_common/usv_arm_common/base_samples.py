@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .rotations import quat_xyzw_matrix
+from .rotations import quat_xyzw_matrix, skew
 
 _EYE3 = np.eye(3)
 
@@ -123,12 +123,13 @@ class BaseSampleBuffer:
         # The axis depends on the pair of samples only: computed once per pair, not once per physics step.
         if self._slerp_key != (t0, t1):
             R_rel = a.R.T @ b.R
+            # math.acos, not rotations.rotation_angle: a scalar on the sim's hot path (numpy rounds differently)
             ang = math.acos(max(-1.0, min(1.0, (np.trace(R_rel) - 1.0) / 2.0)))
             K = KK = None
             if ang >= 1e-9:
                 k = np.array([R_rel[2, 1] - R_rel[1, 2], R_rel[0, 2] - R_rel[2, 0], R_rel[1, 0] - R_rel[0, 1]])
                 k /= 2.0 * math.sin(ang)
-                K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+                K = skew(k)
                 KK = K @ K
             self._slerp_key, self._slerp = (t0, t1), (ang, K, KK)
         ang, K, KK = self._slerp

@@ -81,11 +81,11 @@ def write_imu_bag(path, m, rate=100.0, noise=ImuNoise(), extra_topic=True, nan_a
 def write_odom_bag(path, m, rate=100.0, drift=(1.5, 0.5, 0.0), heading=0.7, nan_at=()):
     from nav_msgs.msg import Odometry
     from usv_motion_player.base_motion import yaw_quat
-    from usv_motion_player.waves import quat_multiply, quat_to_matrix
+    from usv_arm_common.rotations import quat_mul, quat_to_matrix
 
     dt = int(1e9 / rate)
     qz = yaw_quat(np.full(m.t.size, heading))
-    q = quat_multiply(qz, m.quat)
+    q = quat_mul(qz, m.quat)
     Rz = quat_to_matrix(qz[:1])[0]
     vd = np.array(drift)
     p = m.p @ Rz.T + m.t[:, None] * vd

@@ -19,8 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usv_arm_common.rotations import matrix_to_rpy, quat_conj, quat_mul, quat_normalize, quat_to_matrix, slerp
+
 from .bag_io import BagError, BagReader, message_class, short_type
-from .waves import GRAVITY, quat_multiply, quat_to_matrix
+from .waves import GRAVITY
 
 POSE, TWIST, ACCEL = "geometry_msgs/PoseStamped", "geometry_msgs/TwistStamped", "geometry_msgs/AccelStamped"
 IMU, ODOM = "sensor_msgs/Imu", "nav_msgs/Odometry"
@@ -106,30 +108,13 @@ class BaseMotionTrack:
         return self.sample(self.bag_time(t_sim, start_offset, rate, loop))
 
     def euler(self) -> np.ndarray:
-        from .waves import quat_to_euler
-
-        return quat_to_euler(self.quat)
+        """(N, 3) roll, pitch, yaw of the attitude samples."""
+        return matrix_to_rpy(quat_to_matrix(self.quat))
 
 
 # --------------------------------------------------------------------------------------------
 # Math helpers
 # --------------------------------------------------------------------------------------------
-
-
-def slerp(q0, q1, u) -> np.ndarray:
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float).copy()
-    d = np.sum(q0 * q1, axis=-1)
-    q1[d < 0] *= -1
-    d = np.abs(d)
-    u = np.asarray(u, float)
-    theta = np.arccos(np.clip(d, -1.0, 1.0))
-    s = np.sin(theta)
-    small = s < 1e-9
-    w0 = np.where(small, 1 - u, np.sin((1 - u) * theta) / np.where(small, 1, s))
-    w1 = np.where(small, u, np.sin(u * theta) / np.where(small, 1, s))
-    q = w0[..., None] * q0 + w1[..., None] * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def quat_continuous(q) -> np.ndarray:
@@ -189,8 +174,7 @@ def body_rates_from_quat(t, q, window_s: float = 0.25):
     """Body angular velocity and acceleration from an attitude series: w = 2 Im(q* (x) q'), smoothed."""
     q = quat_continuous(q)
     _, dq, _ = derivatives(t, q, window_s)
-    qc = q * np.array([-1, -1, -1, 1.0])
-    w = 2.0 * quat_multiply(qc, dq)[:, :3]
+    w = 2.0 * quat_mul(quat_conj(q), dq)[:, :3]
     _, dw, _ = derivatives(t, w, window_s)
     return w, dw
 
@@ -410,7 +394,7 @@ def load_base_motion(path, base_topic: str | None = None, imu_translation: str =
 
     if kind == POSE:
         p = vals[:, :3]
-        q = quat_continuous(vals[:, 3:7] / np.linalg.norm(vals[:, 3:7], axis=1, keepdims=True))
+        q = quat_continuous(quat_normalize(vals[:, 3:7]))
         R = quat_to_matrix(q)
         comp = {}
         for want in (TWIST, ACCEL):
@@ -433,7 +417,7 @@ def load_base_motion(path, base_topic: str | None = None, imu_translation: str =
             _, dw_body, _ = derivatives(t, w_body, w_win)
         source = "pose" + ("+twist" if TWIST in comp else "") + ("+accel" if ACCEL in comp else "")
     elif kind == IMU:
-        q = quat_continuous(vals[:, 0:4] / np.linalg.norm(vals[:, 0:4], axis=1, keepdims=True))
+        q = quat_continuous(quat_normalize(vals[:, 0:4]))
         w_body = vals[:, 13:16]
         _, dw_body, _ = derivatives(t, w_body, w_win)
         R = quat_to_matrix(q)
@@ -450,7 +434,7 @@ def load_base_motion(path, base_topic: str | None = None, imu_translation: str =
         source = f"imu(translation={imu_translation})"
     else:  # Odometry
         p = vals[:, :3].copy()
-        q = quat_continuous(vals[:, 3:7] / np.linalg.norm(vals[:, 3:7], axis=1, keepdims=True))
+        q = quat_continuous(quat_normalize(vals[:, 3:7]))
         v_body, w_body = vals[:, 43:46].copy(), vals[:, 46:49].copy()
         R = quat_to_matrix(q)
         v_world = np.einsum("nij,nj->ni", R, v_body)
@@ -477,10 +461,10 @@ def remove_drift(t, p, q, v_world=None):
     coef, *_ = np.linalg.lstsq(A, p, rcond=None)
     p = p - A @ coef
     R = quat_to_matrix(q)
-    heading = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    heading = matrix_to_rpy(R)[:, 2]
     mean_yaw = float(np.angle(np.mean(np.exp(1j * heading))))
     qz = yaw_quat(np.full(len(t), -mean_yaw))
-    q = quat_continuous(quat_multiply(qz, q))
+    q = quat_continuous(quat_mul(qz, q))
     Rz = quat_to_matrix(qz[:1])[0]
     p = p @ Rz.T
     if v_world is not None:

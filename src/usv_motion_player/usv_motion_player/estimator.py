@@ -42,7 +42,8 @@ import pinocchio as pin
 from filterpy.kalman import KalmanFilter
 
 from usv_arm_common.base_samples import GRAVITY
-from usv_arm_common.rotations import rpy_matrix
+from usv_arm_common.rotations import rpy_matrix, skew
+from usv_arm_common.rotations import rotation_quat_xyzw  # noqa: F401  (estimator_node imports it from here)
 
 _I3 = np.eye(3)
 
@@ -91,14 +92,6 @@ class Estimate:
     w_body: np.ndarray
     a_body: np.ndarray   # origin acceleration (Rᵀ p̈), usv axes
     dw_body: np.ndarray
-
-
-def rotation_quat_xyzw(R) -> tuple[float, float, float, float]:
-    """The unit quaternion (x, y, z, w) of an estimate's attitude, as the estimator node publishes it (and the
-    closed loop without ROS hands it to the controller: the same numbers)."""
-    q = pin.Quaternion(np.asarray(R, dtype=float))
-    q.normalize()
-    return float(q.x), float(q.y), float(q.z), float(q.w)
 
 
 class UsvStateEstimator:
@@ -200,7 +193,7 @@ class UsvStateEstimator:
         self.R = R @ dR
         F = np.eye(15)
         F[0:3, 3:6] = _I3 * dt
-        F[3:6, 6:9] = -R @ pin.skew(f_mid) * dt
+        F[3:6, 6:9] = -R @ skew(f_mid) * dt
         F[3:6, 9:12] = -R * dt
         F[6:9, 6:9] = dR.T
         F[6:9, 12:15] = -_I3 * dt
@@ -242,7 +235,7 @@ class UsvStateEstimator:
         p_o = self.p - R @ r
         H = np.zeros((3, 15))
         H[:, 0:3] = _I3
-        H[:, 6:9] = R @ pin.skew(r)
+        H[:, 6:9] = R @ skew(r)
         # IMU only: tight (the heave high-pass). In an outage the velocity is still well known from the fixes
         # before it, so dead reckoning is better for a while: a loose pull to the mean keeps it bounded.
         sig = prm.outage_position_sigma if self._had_fix else prm.free_position_sigma
@@ -251,7 +244,7 @@ class UsvStateEstimator:
         # heave acceleration, which must not leak into the accelerometer bias)
         u = self.R.T @ (-GRAVITY)
         Hg = np.zeros((2, 15))
-        Hg[:, 6:9] = pin.skew(u)[0:2]
+        Hg[:, 6:9] = skew(u)[0:2]
         Hg[:, 9:11] = np.eye(2)
         self._update(f[0:2] - u[0:2], Hg, np.eye(2) * prm.gravity_sigma ** 2)
         self.stats["free_updates"] += 1
@@ -300,7 +293,7 @@ class UsvStateEstimator:
         H = np.zeros((3, 15))
         H[:, 0:3] = _I3
         H[:, 3:6] = -_I3 * max(lag, 0.0)
-        H[:, 6:9] = -R_h @ pin.skew(self.ell)
+        H[:, 6:9] = -R_h @ skew(self.ell)
         sig = np.maximum(np.asarray(sigma if sigma is not None else [prm.gnss_sigma_floor] * 3, float),
                          prm.gnss_sigma_floor)
         # The first fix after none (start, an outage) is not gated: the free-running position may be far off.
@@ -354,4 +347,4 @@ class UsvStateEstimator:
         return self.stats["nis_sum"] / n if n else float("nan")
 
 
-__all__ = ["EstimatorParams", "UsvStateEstimator", "Estimate", "rpy_to_matrix", "rotation_quat_xyzw"]
+__all__ = ["EstimatorParams", "UsvStateEstimator", "Estimate"]

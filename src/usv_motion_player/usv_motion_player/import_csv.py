@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from usv_arm_common.rotations import euler_rates_to_body, quat_to_matrix, rpy_to_quat
+
 from .bag_io import BagError, BagWriter
-from .waves import euler_rates_to_body, euler_to_quat, quat_to_matrix
 
 
 class CsvError(Exception):
@@ -117,7 +118,7 @@ def convert(cols: dict, args) -> dict:
             rates.append((s(tg), s.derivative(1)(tg)))
         w = np.column_stack([r[0] for r in rates])
         dw = np.column_stack([r[1] for r in rates])
-    q = euler_to_quat(eul[:, 0], eul[:, 1], eul[:, 2])
+    q = rpy_to_quat(eul[:, 0], eul[:, 1], eul[:, 2])
     R = quat_to_matrix(q)
     p = np.column_stack([np.zeros_like(tg), np.zeros_like(tg), eta[3]])
     dp = np.column_stack([np.zeros_like(tg), np.zeros_like(tg), deta[3]])

@@ -35,6 +35,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from usv_arm_common.rotations import euler_rates_to_body, quat_mul, quat_normalize, quat_to_matrix, rpy_to_quat
+
 G = 9.81
 GRAVITY = np.array([0.0, 0.0, -G])
 
@@ -232,65 +234,6 @@ def evaluate(comp: Components, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 
 
-def euler_to_quat(roll, pitch, yaw) -> np.ndarray:
-    """ZYX Euler angles -> quaternions (x, y, z, w), (N, 4)."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.stack([
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    ], axis=-1)
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    """(N, 4) xyzw -> (N, 3, 3) rotation matrices (normalised first)."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - z * w)
-    R[..., 0, 2] = 2 * (x * z + y * w)
-    R[..., 1, 0] = 2 * (x * y + z * w)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - x * w)
-    R[..., 2, 0] = 2 * (x * z - y * w)
-    R[..., 2, 1] = 2 * (y * z + x * w)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
-
-
-def quat_to_euler(q) -> np.ndarray:
-    """(N, 4) xyzw -> (N, 3) roll, pitch, yaw (ZYX)."""
-    R = quat_to_matrix(q)
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def euler_rates_to_body(eul, deul, ddeul) -> tuple[np.ndarray, np.ndarray]:
-    """Body angular velocity and its exact time derivative from ZYX Euler angles and their derivatives."""
-    ph, th = eul[:, 0], eul[:, 1]
-    dph, dth, dps = deul[:, 0], deul[:, 1], deul[:, 2]
-    cph, sph, cth, sth = np.cos(ph), np.sin(ph), np.cos(th), np.sin(th)
-    w = np.stack([
-        dph - sth * dps,
-        cph * dth + sph * cth * dps,
-        -sph * dth + cph * cth * dps,
-    ], axis=-1)
-    a, b, c = ddeul[:, 0], ddeul[:, 1], ddeul[:, 2]
-    dw = np.stack([
-        a - sth * c - cth * dth * dps,
-        cph * b + sph * cth * c - sph * dph * dth + (cph * cth * dph - sph * sth * dth) * dps,
-        -sph * b + cph * cth * c - cph * dph * dth + (-sph * cth * dph - cph * sth * dth) * dps,
-    ], axis=-1)
-    return w, dw
-
-
 @dataclass
 class Motion:
     """Ground-truth motion samples, in the layout of docs/interfaces.md (base motion topics)."""
@@ -309,7 +252,7 @@ class Motion:
 def motion(comp: Components, t) -> Motion:
     eta, deta, ddeta = evaluate(comp, t)
     eul, deul, ddeul = eta[:, 3:], deta[:, 3:], ddeta[:, 3:]
-    q = euler_to_quat(eul[:, 0], eul[:, 1], eul[:, 2])
+    q = rpy_to_quat(eul[:, 0], eul[:, 1], eul[:, 2])
     R = quat_to_matrix(q)
     Rt = np.transpose(R, (0, 2, 1))
     v_body = np.einsum("nij,nj->ni", Rt, deta[:, :3])
@@ -349,17 +292,6 @@ class ImuSamples:
     accel_cov: np.ndarray
 
 
-def quat_multiply(a, b) -> np.ndarray:
-    ax, ay, az, aw = np.moveaxis(np.asarray(a), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b), -1, 0)
-    return np.stack([
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ], axis=-1)
-
-
 def imu_from_motion(m: Motion, rate: float, noise: ImuNoise, seed: int) -> ImuSamples:
     """IMU at the usv origin: orientation, body rates, specific force, with white noise and (drifting) bias."""
     rng = np.random.default_rng(seed)
@@ -375,9 +307,7 @@ def imu_from_motion(m: Motion, rate: float, noise: ImuNoise, seed: int) -> ImuSa
     e = np.column_stack([
         rng.normal(0.0, noise.attitude_noise, n), rng.normal(0.0, noise.attitude_noise, n),
         rng.normal(0.0, noise.heading_noise, n)])
-    dq = euler_to_quat(e[:, 0], e[:, 1], e[:, 2])
-    q = quat_multiply(m.quat, dq)
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = quat_normalize(quat_mul(m.quat, rpy_to_quat(e[:, 0], e[:, 1], e[:, 2])))
     ocov = np.diag([noise.attitude_noise**2, noise.attitude_noise**2, noise.heading_noise**2]).ravel()
     gcov = np.eye(3).ravel() * ((noise.gyro_noise_density * sq) ** 2 + noise.gyro_bias_sigma**2)
     acov = np.eye(3).ravel() * ((noise.accel_noise_density * sq) ** 2 + noise.accel_bias_sigma**2)
