@@ -790,7 +790,7 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
 def visualization_args(world, controller: str = "mpc", sim_overrides: dict | None = None) -> dict:
     """experiment.visualization.add_visualization's arguments for a run in ``world``: the sim's base offset, plate
     and staleness, and the task."""
-    from arm_mpc_controller.controller_node import reference_from_params
+    from arm_mpc_controller.params import reference_from_params
     from experiment import world_loop
 
     cfg = {**world_loop.sim_values(world), **(sim_overrides or {})}
@@ -828,7 +828,7 @@ def baseline_gains(run: Run) -> dict | None:
 def task_reference_params(run: Run):
     """The task every controller of the run is scored against (ReferenceParams): the reference_* parameters and
     `compensate` as the controller node got them (its table, config/arm_mpc_controller.yaml, the world)."""
-    from arm_mpc_controller.controller_node import reference_from_params
+    from arm_mpc_controller.params import reference_from_params
     from experiment import world_loop
 
     v = world_loop.controller_values(run.world_def, run.controller, node=run.controller_node)

@@ -48,7 +48,7 @@ def observer_params(**kw):
 
 def collect(sea: str, noise, delay_ms: float, duration: float, seed: int) -> list:
     """Joint states, commands and true T_m of one cell (closed_loop's samples list)."""
-    from arm_mpc_controller.controller_node import config_from_params
+    from arm_mpc_controller.params import config_from_params
     from experiment.closed_loop import run_closed_loop
     from experiment import world_loop
     from experiment.world import load_world
@@ -109,7 +109,7 @@ def replay(samples: list, params, warmup: float, inertia) -> dict:
 
 def cell(args) -> dict:
     sea, noise, delay_ms, duration, warmup, seed = args
-    from uncertainty_observer.observer_node import model_inertia
+    from uncertainty_observer.params import model_inertia
 
     samples = collect(sea, noise, delay_ms, duration, seed)
     inertia = model_inertia()
@@ -145,7 +145,7 @@ def markdown(rows: list, a) -> str:
 def recording_main(a) -> int:
     """Score the observer on a recorded run's own joint states and commands (run_experiment.py's recording)."""
     from usv_motion_player.bag_io import BagReader
-    from uncertainty_observer.observer_node import model_inertia
+    from uncertainty_observer.params import model_inertia
 
     topics = ["/joint_states", "/arm/joint_velocity_command", "/gen3_sim/true_time_constants"]
     samples, cmd = [], {}

@@ -30,7 +30,7 @@ for pkg in ("usv_arm_common", "gen3_sim", "usv_motion_player", "arm_mpc_controll
 from experiment.world import WorldError, load_world  # noqa: E402
 from gen3_sim.command_path import CommandPath  # noqa: E402
 from gen3_sim.dynamics import ArmOnMovingBase, command_step_response as respond, plant_errors_from_params  # noqa: E402,E501
-from gen3_sim.sim_node import PARAMS as SIM  # noqa: E402
+from gen3_sim.params import PARAMS as SIM  # noqa: E402
 from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit  # noqa: E402
 
 

@@ -25,10 +25,10 @@ def _value(v) -> str:
 
 
 def tables() -> str:
-    from arm_mpc_controller.controller_node import spec_for
-    from gen3_sim.sim_node import PARAMS as SIM
-    from uncertainty_observer.observer_node import PARAMS as OBSERVER
-    from usv_motion_player.estimator_node import PARAMS as ESTIMATOR
+    from arm_mpc_controller.params import spec_for
+    from gen3_sim.params import PARAMS as SIM
+    from uncertainty_observer.params import PARAMS as OBSERVER
+    from usv_motion_player.estimator_params import PARAMS as ESTIMATOR
     from usv_motion_player.player_node import PARAMS as PLAYER
 
     nodes = [

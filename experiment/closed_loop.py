@@ -104,11 +104,10 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
     from gen3_sim.dynamics import ArmOnMovingBase
     from uncertainty_observer.observer import ObserverParams, TimeConstantObserver
     from usv_arm_common.model import load_gen3_model
-    from usv_arm_common.rotations import matrix_quat_xyzw
+    from usv_arm_common.rotations import matrix_quat_xyzw, matrix_to_quat
     from usv_motion_player.playback import Schedule
 
     from arm_mpc_controller.controllers import Controller
-    from arm_mpc_controller.reference import matrix_to_quat
 
     t_true_next, T_true_held = 0, None
 
@@ -125,7 +124,7 @@ def run_closed_loop(track, config, duration_s: float, warmup_s: float = 3.0, *, 
                      oracle_time_offset=start_offset_s)
     obs = None
     if ctl.uses_T_m and config.kind != "mpc_true_tm":
-        from uncertainty_observer.observer_node import model_inertia  # as the node: M(q) of the shared model
+        from uncertainty_observer.params import model_inertia  # as the node: M(q) of the shared model
         obs = TimeConstantObserver(observer_params or ObserverParams(t_c=ctl.t_c), inertia=model_inertia(model))
     t_c, dt = ctl.t_c, arm.dt
     n_sub = int(round(t_c / dt))

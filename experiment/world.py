@@ -33,10 +33,10 @@ class World:
 
 def node_specs() -> dict:
     """Node name -> parameter table, for every node a world may configure."""
-    from arm_mpc_controller.controller_node import spec_for
-    from gen3_sim.sim_node import PARAMS as SIM
-    from uncertainty_observer.observer_node import PARAMS as OBSERVER
-    from usv_motion_player.estimator_node import NODE_NAME as EST, PARAMS as ESTIMATOR
+    from arm_mpc_controller.params import spec_for
+    from gen3_sim.params import PARAMS as SIM
+    from uncertainty_observer.params import PARAMS as OBSERVER
+    from usv_motion_player.estimator_params import NODE_NAME as EST, PARAMS as ESTIMATOR
     from usv_motion_player.player_node import PARAMS as PLAYER
 
     specs = {"sim_node": SIM, "player_node": PLAYER, "observer_node": OBSERVER, EST: ESTIMATOR}

@@ -13,7 +13,7 @@ run's seed (noise_seed and plant_seed + seed, as run_experiment.py sets them), a
   usv_motion_player.estimator in stamp order, as sim_node and usv_state_estimator do it (a fix stamped at or before
   an IMU sample is used before it; a fix through the NavSatFix's latitude/longitude/height and back,
   gen3_sim.sensors.gnss_as_received); each estimate carries its IMU sample's stamp and the attitude as the node
-  publishes it (estimator.rotation_quat_xyzw). Without the estimator: the bag's truth, as the player relays it.
+  publishes it (rotations.rotation_quat_xyzw). Without the estimator: the bag's truth, as the player relays it.
 
 The estimated base motion does not depend on the arm, so it is computed once per (bag, world, seed) and reused by
 every controller of a sweep (``world_inputs``).
@@ -40,7 +40,7 @@ def _defaults(table: dict) -> dict:
 
 def sim_values(world, seed: int = 1) -> dict:
     """sim_node's parameters in this world for the run of this seed (run_experiment.py's node_params)."""
-    from gen3_sim.sim_node import PARAMS
+    from gen3_sim.params import PARAMS
 
     v = {**_defaults(PARAMS), **_yaml("gen3_sim.yaml", "sim_node"), **world.params("sim_node")}
     w = world.params("sim_node")
@@ -52,7 +52,7 @@ def sim_values(world, seed: int = 1) -> dict:
 def controller_values(world, kind: str, node: str | None = None, **overrides) -> dict:
     """A controller node's parameters in this world (its table, config/arm_mpc_controller.yaml, the world); the
     node is the one that runs ``kind`` (ik_node, dls_node, mpc_node) unless ``node`` says otherwise."""
-    from arm_mpc_controller.controller_node import node_for, spec_for
+    from arm_mpc_controller.params import node_for, spec_for
 
     node = node or node_for(kind)
     v = {**_defaults(spec_for(node)), **_yaml("arm_mpc_controller.yaml", node), **world.params(node)}
@@ -64,7 +64,7 @@ def observer_params(world, **overrides):
     """ObserverParams of observer_node in this world."""
     from dataclasses import replace
 
-    from uncertainty_observer.observer_node import PARAMS, observer_params as from_values
+    from uncertainty_observer.params import PARAMS, observer_params as from_values
 
     v = {**_defaults(PARAMS), **_yaml("uncertainty_observer.yaml", "observer_node"), **world.params("observer_node")}
     return replace(from_values(v), **overrides)
@@ -94,8 +94,9 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
     Returns the samples and the estimator's counters. gnss_enabled False: the IMU alone; gnss_dropouts:
     outages (start, end) [s] added to the world's."""
     from gen3_sim.sensors import gnss_as_received
-    from usv_motion_player.estimator import UsvStateEstimator, rotation_quat_xyzw
-    from usv_motion_player.estimator_node import estimator_params
+    from usv_arm_common.rotations import rotation_quat_xyzw
+    from usv_motion_player.estimator import UsvStateEstimator
+    from usv_motion_player.estimator_params import estimator_params
 
     sim = sim_values(world, seed)
     imu, gnss = hull_sensors(sim, gnss_dropouts)
@@ -135,7 +136,7 @@ def estimated_base(track, world, seed: int = 1, duration_s: float | None = None,
 
 def estimator_values(world) -> dict:
     """usv_state_estimator's parameters in this world (its table, config/usv_motion_player.yaml, the world)."""
-    from usv_motion_player.estimator_node import PARAMS as EST
+    from usv_motion_player.estimator_params import PARAMS as EST
 
     return {**_defaults(EST), **_yaml("usv_motion_player.yaml", "usv_state_estimator"),
             **world.params("usv_state_estimator")}
@@ -191,7 +192,7 @@ def world_inputs(track, world, seed: int = 1, duration_s: float | None = None) -
 def run_world(track, inputs: WorldInputs, kind: str, duration_s: float, warmup_s: float, *, bag_path=None,
               observer_overrides: dict | None = None, trace=None, **overrides):
     """One controller in this world on this bag: run_closed_loop with the nodes' parameters (and overrides)."""
-    from arm_mpc_controller.controller_node import config_from_params
+    from arm_mpc_controller.params import config_from_params
     from experiment.closed_loop import run_closed_loop
 
     extra = {"oracle_bag_path": str(bag_path)} if kind == "oracle" and bag_path else {}

@@ -11,10 +11,11 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 from rclpy.parameter import Parameter  # noqa: E402
 
-from arm_mpc_controller.controller_node import (HALT_BAD_JOINT_STATE, HALT_BASE_STALE,  # noqa: E402
-                                                STATUS_DECELERATE_FOR_JOINT_LIMIT, STATUS_HALT_BASE_STALE,
-                                                STATUS_OK, STATUS_SATURATED, ControllerNode, config_from_params,
-                                                spec_for)
+from arm_mpc_controller.controller_node import ControllerNode  # noqa: E402
+from arm_mpc_controller.params import config_from_params, spec_for  # noqa: E402
+from arm_mpc_controller.status import (HALT_BAD_JOINT_STATE, HALT_BASE_STALE,  # noqa: E402
+                                       STATUS_DECELERATE_FOR_JOINT_LIMIT, STATUS_HALT_BASE_STALE, STATUS_OK,
+                                       STATUS_SATURATED)
 from arm_mpc_controller.controllers import Controller  # noqa: E402
 from usv_arm_common.node_utils import ParameterError, ns_to_stamp, reliable_qos, stamp_to_ns  # noqa: E402
 
@@ -259,16 +260,16 @@ def test_nan_inputs_are_rejected_and_counted(ros):
         assert f.ctl.counts["rejected_base"] == 1
         assert f.spin_until(lambda: f.diags and f.last_diag()["rejected_base"] == "1")
         assert f.ctl.halt == 0 and f.ctl.counts["halted_ticks"] == 1
-        from arm_mpc_controller.controller_node import STATUS_HALT_BAD_INPUT
+        from arm_mpc_controller.status import STATUS_HALT_BAD_INPUT
 
-        assert f.ctl._status_counts.get(STATUS_HALT_BAD_INPUT) == 1  # the bad tick's status, then back to running
+        assert f.ctl.core.status_counts.get(STATUS_HALT_BAD_INPUT) == 1  # the bad tick's status, then back to running
         assert f.ctl.status in (STATUS_OK, STATUS_SATURATED, STATUS_DECELERATE_FOR_JOINT_LIMIT)
     finally:
         f.close()
 
 
 def test_realtime_without_base_motion_halts_with_its_status(ros):
-    from arm_mpc_controller.controller_node import STATUS_HALT_NO_BASE
+    from arm_mpc_controller.status import STATUS_HALT_NO_BASE
 
     f = Clocked(ros, "dls_node")
     try:
@@ -389,7 +390,7 @@ def test_realtime_ticks_on_its_timer_whatever_the_joint_states_rate_and_phase(ro
 def test_realtime_joint_states_that_stop_bring_the_arm_to_rest(ros):
     from std_msgs.msg import Int8
 
-    from arm_mpc_controller.controller_node import STATUS_HALT_JOINT_STATES_STALE
+    from arm_mpc_controller.status import STATUS_HALT_JOINT_STATES_STALE
 
     f = Clocked(ros, "dls_node", joint_state_timeout_s=0.05)
     status = []

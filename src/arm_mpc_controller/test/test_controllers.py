@@ -5,9 +5,10 @@ import pytest
 
 from arm_mpc_controller.controllers import KINDS, Controller, ControllerConfig
 from arm_mpc_controller.mpc import MPCParams
-from arm_mpc_controller.reference import matrix_to_quat, pose_errors, rotvec_to_quat, so3_exp
+from arm_mpc_controller.reference import pose_errors
 from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant
 from usv_arm_common.model import Q_HOME, load_gen3_model
+from usv_arm_common.rotations import rotvec_to_quat, so3_exp
 
 T_C = 0.01
 
@@ -72,7 +73,7 @@ def closed_loop(ctl, duration=1.5, T_m_true=NOMINAL_T_M, delay=0.0):
 
 
 def _rv(q):
-    from arm_mpc_controller.reference import quat_to_rotvec
+    from usv_arm_common.rotations import quat_to_rotvec
     return quat_to_rotvec(q)
 
 
@@ -304,7 +305,7 @@ def test_mpc_command_bounds_hold_and_stay_feasible():
 
 
 def test_singularity_deceleration_scales_a_command_towards_the_singularity_only():
-    from arm_mpc_controller.controller_node import config_from_params, spec_for
+    from arm_mpc_controller.params import config_from_params, spec_for
 
     v = {k: p.default for k, p in spec_for("dls_node").items()}
     v.update(singularity_lower_threshold=17.0, singularity_hard_stop_threshold=30.0)

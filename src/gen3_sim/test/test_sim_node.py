@@ -10,7 +10,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from usv_arm_common import node_utils as nu
-from gen3_sim.sim_node import PARAMS, SimNode, main
+from gen3_sim.params import PARAMS
+from gen3_sim.sim_node import SimNode, main
 
 pytestmark = pytest.mark.integration
 TC = 10_000_000
@@ -188,7 +189,7 @@ def test_base_topics_bad_samples_stale_hold_and_command_timeout():
         # One command, then the controller goes silent. Sent before the base samples: the sim free-runs as they
         # arrive, so a command sent after them could reach it after tick 0 (then ignored as late).
         d.send(0, [0.3] + [0.0] * 6)
-        spin([sim, player, d.node], lambda: 0 in sim.cmd_buf, timeout=5)
+        spin([sim, player, d.node], lambda: 0 in sim.core.gate.cmd_buf, timeout=5)
         for k in range(0, 21):  # base samples every 10 ms up to 0.2 s, heave 1 cm
             for pub, m in zip(pubs, _base_msgs(k * TC, z=0.01)):
                 pub.publish(m)
@@ -290,7 +291,7 @@ def test_realtime_joint_states_off_the_grid_with_phase_jitter_drops_and_interpol
 def test_joint_state_period_off_the_tick_only_in_realtime():
     sim = SimNode({"mode": "realtime", "base_motion_source": "builtin", "joint_state_period": 0.004})
     try:
-        assert sim._ctl_every == 2  # round(10 / 4)
+        assert sim.core.ctl_every == 2  # round(10 / 4)
     finally:
         sim.destroy_node()
     with pytest.raises(nu.ParameterError, match="joint_state_period"):

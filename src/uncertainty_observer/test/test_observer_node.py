@@ -138,7 +138,7 @@ def test_config_file_matches_table():
     import yaml
 
     from usv_arm_common import node_utils as nu
-    from uncertainty_observer.observer_node import PARAMS
+    from uncertainty_observer.params import PARAMS
 
     cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "uncertainty_observer.yaml"
     values = yaml.safe_load(cfg.read_text())["observer_node"]["ros__parameters"]
@@ -336,3 +336,14 @@ def test_arrival_pairing_needs_real_time():
             ObserverNode(context=ctx, parameter_overrides=[Parameter("command_time", value="arrival")])
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_the_parameter_table_imports_without_rclpy():
+    import os
+    import subprocess
+    import sys
+
+    code = "import sys, uncertainty_observer.params; assert 'rclpy' not in sys.modules, 'rclpy imported'"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert r.returncode == 0, r.stderr

@@ -1,6 +1,7 @@
 """ROS wrapper of the T_m observer: /joint_states + /arm/joint_velocity_command -> /uncertainty_observer/time_constants.
 
-Only ROS here (parameters, topics, buffering, when to publish); the estimation is observer.py.
+Only ROS here (parameters, topics, buffering, when to publish); the estimation is observer.py, the parameter table
+params.py.
 Pairing (both modes): joint states are processed in stamp order, each after every command stamped before it has
 been handed to the estimator, which holds the latest one (zero-order hold; the command's own transport delay is
 the estimator's command_delay_s). A command stamped exactly at a sample was computed from it, so it cannot
@@ -22,14 +23,20 @@ Gen3 model (the nominal one the controllers use, armature included) into the tic
 """
 from __future__ import annotations
 
+import sys
 import time
 from collections import deque
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
-from uncertainty_observer.observer import ESTIMATORS, ObserverParams, TimeConstantObserver, default_L
-from usv_arm_common.node_utils import (OK, WARN, Param, declare, diagnostic_array, each, non_negative, ns_to_stamp,
-                                       positive, reliable_qos, run_node, stamp_to_ns)
+from uncertainty_observer.observer import TimeConstantObserver
+from uncertainty_observer.params import NODE_NAME, PARAMS, check_values, model_inertia, observer_params
+from usv_arm_common.node_utils import (OK, WARN, ParameterError, declare, diagnostic_array, ns_to_stamp, reliable_qos,
+                                       run_node, stamp_to_ns)
 
 # Lockstep: how long (wall s) a joint state waits for its tick's command when no controller answers (a graph
 # without one), and how many times max_buffer joint states it may hold meanwhile: the observer is off the
@@ -38,438 +45,295 @@ LOCKSTEP_COMMAND_WAIT_S = 2.0
 LOCKSTEP_BUFFER_FACTOR = 100
 
 
+class ObserverNode(Node):
+    """The observer as a ROS node; usable in-process (``parameter_overrides``) by tests."""
 
-def model_inertia(model=None):
-    """q -> M(q) + diag(armature) of the shared Gen3 model (usv_arm_common.model.load_gen3_model), for the tick fit's
-    pose (observer.py). It is the nominal model the controllers use; no simulator state enters."""
-    if model is None:
-        from usv_arm_common.model import load_gen3_model
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.cfg = declare(self, PARAMS)
+        c = self.cfg
+        self.joints = list(c["joint_names"])
+        try:
+            check_values(c)
+            self.obs = TimeConstantObserver(observer_params(c),
+                                            inertia=model_inertia() if c["decouple_with_model"] else None)
+        except ValueError as e:
+            raise ParameterError(f"node '{NODE_NAME}': {e}") from None
+        self.tc_ns = int(round(c["t_c"] * 1e9))
+        self.lockstep = c["mode"] == "lockstep"
+        self.by_arrival = c["command_time"] == "arrival"
+        self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
+        self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
+        self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
+        self.last_msg = None  # the newest T_m message (re-sent with a re-sent tick)
+        self.count = dict(joint_states=0, commands=0, rejected_names=0, rejected_nan=0, duplicates=0,
+                          time_backwards=0, clock_resets=0, stale_commands=0, buffer_overflows=0,
+                          published=0, no_positions=0)
+        self._warned = set()
+        self._reset_state()
+        qos = reliable_qos()
+        self.pub = self.create_publisher(JointState, c["output_topic"], qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
+        self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
+        self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
+        if not self.lockstep:
+            self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
+        else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)
+            self.create_timer(0.25, self._on_lockstep_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-        model = load_gen3_model()
-    arm = np.asarray(model.armature, dtype=float)
+    # -- state -------------------------------------------------------------------------------
+    def _reset_state(self):
+        self.buffer = deque()  # (stamp_ns, (qdot, q)) in stamp order, waiting for commands
+        self.commands = {}  # stamp_ns -> qdot_d
+        self.newest_cmd_ns = None
+        self.fed_cmd_ns = None  # newest command stamp handed to the estimator
+        self.last_js_ns = None  # newest accepted joint-state stamp
+        self.stale_now = False
+        self.stale_k_ns = None
+        self.wait_k = None  # lockstep: (the tick whose command the buffer waits for, since when: wall s)
+        self.last_diag_ns = None
+        self.next_tick_ns = None  # lockstep: the next tick whose estimate is published
 
-    def inertia(q):
-        M = model.mass_matrix(q)
-        M[np.diag_indices(M.shape[0])] += arm
-        return M
+    def _warn(self, key, text):
+        if key not in self._warned:  # one line per kind; the counters carry the rest
+            self._warned.add(key)
+            self.get_logger().warning(text + " (further ones are only counted in /diagnostics)")
 
-    return inertia
+    def _extract(self, msg, what):
+        """7 velocities in our joint order, or None (bad message: counted, warned)."""
+        names = list(msg.name)
+        idx = {n: i for i, n in enumerate(names)}
+        if len(idx) != len(names) or any(j not in idx for j in self.joints) \
+                or len(msg.velocity) != len(names):
+            self.count["rejected_names"] += 1
+            self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
+                       "(or velocity has another length); message ignored")
+            return None
+        if len(names) != len(self.joints):  # extra unknown names: rejected too (a wiring mistake)
+            self.count["rejected_names"] += 1
+            self._warn("extra_" + what, f"{what}: unknown joint names "
+                       f"{sorted(set(names) - set(self.joints))}; message ignored")
+            return None
+        v = np.array([msg.velocity[idx[j]] for j in self.joints], dtype=float)
+        if not np.all(np.isfinite(v)):
+            self.count["rejected_nan"] += 1
+            self._warn("nan_" + what, f"{what}: NaN/inf velocity; message ignored")
+            return None
+        if what != "joint_states":
+            return v
+        # Positions only feed M(q) of the tick fit: a switch without them (or NaN) is not fitted.
+        q = None
+        if len(msg.position) == len(names):
+            q = np.array([msg.position[idx[j]] for j in self.joints], dtype=float)
+            if not np.all(np.isfinite(q)):
+                q = None
+        if q is None and self.obs.inertia is not None:
+            self.count["no_positions"] += 1
+            self._warn("pos", "joint_states without finite positions: a command switch there is not fitted")
+        return v, q
 
-
-NODE_NAME = "observer_node"
-JOINTS = [f"joint_{i}" for i in range(1, 8)]
-_D = ObserverParams()
-_L_DEFAULT = [float(x) for x in default_L([5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0], _D.T_min)]
-
-
-def _int_ge0(v):
-    return None if isinstance(v, int) and v >= 0 else "an integer >= 0"
-
-
-def _bool(v):
-    return None if isinstance(v, bool) else "true or false"
-
-
-def _int_gt0(v):
-    return None if isinstance(v, int) and v > 0 else "an integer > 0"
-
-
-def _one_of(options):
-    def check(v):
-        return None if v in options else "one of " + ", ".join(options)
-    return check
-
-
-OBSERVER_KEYS = ("estimator", "lambda0", "lambda1", "lambda2", "t_c", "T_min", "T_max", "T_m_nominal",
-                 "command_delay_s", "estimate_delay", "delay_search_s", "window_s", "fit_window_s",
-                 "excitation_threshold", "prior_ticks", "stick_velocity", "feedback_exclusion_s", "outlier_ratio",
-                 "solve_every", "T_m_filter_s", "gap_reset_s")
-
-
-def observer_params(values: dict) -> ObserverParams:
-    """ObserverParams from the node's parameter values (also for the benches, which read config/*.yaml)."""
-    return ObserverParams(**{k: values[k] for k in OBSERVER_KEYS}, L=tuple(values["L"]))
-
-
-PARAMS = {
-    "joint_names": Param(JOINTS, "joints to observe, matched by name in every message"),
-    "joint_states_topic": Param("/joint_states", "measured joint states (sensor_msgs/JointState)"),
-    "command_topic": Param("/arm/joint_velocity_command", "velocity commands q̇_d (JointState name + velocity)"),
-    "output_topic": Param("/uncertainty_observer/time_constants",
-                          "estimate: JointState, frame_id T_m, position = T_m, velocity = its std, effort = κ1"),
-    "diagnostics_topic": Param("/diagnostics", "diagnostic_msgs/DiagnosticArray"),
-    "mode": Param("lockstep", "lockstep: publish the estimate of each tick t_k once the joint states up to it are "
-                  "in (deterministic); realtime: a timer publishes once per t_c of ROS time, whatever the stamps",
-                  _one_of(("lockstep", "realtime"))),
-    "t_c": Param(_D.t_c, "control period [s]: one estimate per period", positive),
-    "command_time": Param("stamp", "when a command takes effect (plus command_delay_s): stamp, its header stamp "
-                          "(lockstep: the drive acts on it then); arrival, when it reached this node, on the joint "
-                          "states' clock (real time, with the observer on the robot's computer: the driver gets it "
-                          "at the same moment, so the computer's own scheduling latency is measured, not assumed)",
-                          _one_of(("stamp", "arrival"))),
-    "estimator": Param(_D.estimator, "T_m estimator: tick_fit (the project's: the kinks at the command switches, "
-                       "joints coupled) or paper (eq. 4 and T_m from kappa1 per period, as the paper derives it)",
-                       _one_of(ESTIMATORS)),
-    "lambda0": Param(_D.lambda0, "eq. (4) gain on L^(1/3) (standard 2 or 3)", positive),
-    "lambda1": Param(_D.lambda1, "eq. (4) gain on L^(1/2) (standard 1.5)", positive),
-    "lambda2": Param(_D.lambda2, "eq. (4) gain on L (standard 1.1)", positive),
-    "L": Param(_L_DEFAULT, "eq. (4) bound on |z''| per joint [rad/s^3]: acceleration limit / T_min",
-               each(positive, 7)),
-    "T_min": Param(_D.T_min, "lower bound of T_m [s]", positive),
-    "T_max": Param(_D.T_max, "upper bound of T_m [s]", positive),
-    "T_m_nominal": Param(_D.T_m_nominal, "start value of T_m and the tick fit's prior [s]", positive),
-    "command_delay_s": Param(_D.command_delay_s, "time from a command's stamp to its effect at the drive [s] (the "
-                             "robot's command latency, measured or documented)", non_negative),
-    "estimate_delay": Param(_D.estimate_delay, "refine the command delay online within +-delay_search_s", _bool),
-    "delay_search_s": Param(_D.delay_search_s, "half-width of the online delay search [s] (< window_s)",
-                            non_negative),
-    "window_s": Param(_D.window_s, "half-width of a command switch's window in the tick fit [s] (< t_c)", positive),
-    "fit_window_s": Param(_D.fit_window_s, "forgetting time constant of the pooled fits [s]", positive),
-    "excitation_threshold": Param(_D.excitation_threshold,
-                                  "min RMS command step (tick fit) or |q̇_0 - q̇_d| (paper) [rad/s] for T_m to "
-                                  "update (else held)", non_negative),
-    "prior_ticks": Param(_D.prior_ticks, "weight of the prior (nominal lag per joint) in switches of 5 mrad/s",
-                         positive),
-    "stick_velocity": Param(_D.stick_velocity, "a joint whose |velocity| in a window falls below this [rad/s] "
-                            "(or changes sign) is left out of that window: friction", non_negative),
-    "feedback_exclusion_s": Param(_D.feedback_exclusion_s, "joint states this close before a command's stamp are "
-                                  "left out of its window (the controller reacted to their noise) [s]",
-                                  non_negative),
-    "outlier_ratio": Param(_D.outlier_ratio, "a window whose residual exceeds this many times the recent median "
-                           "is down-weighted", positive),
-    "solve_every": Param(_D.solve_every, "switch windows between two solutions of the pooled tick fit", _int_gt0),
-    "decouple_with_model": Param(True, "fit on M(q) q̇ with the shared Gen3 model's nominal M(q) (q from "
-                                 "/joint_states), so T_m follows the pose; false = a pose-independent fit", _bool),
-    "T_m_filter_s": Param(_D.T_m_filter_s, "low-pass time constant of the published T_m [s] (0 = none)",
-                          non_negative),
-    "gap_reset_s": Param(_D.gap_reset_s, "a gap between joint states longer than this resets the observer [s]",
-                         positive),
-    "command_timeout_s": Param(0.05, "time a joint state waits for its command before the last one is held "
-                               "(period flagged stale) [s]: ROS time (realtime); in lockstep, sim time while no command publisher is "
-                               "matched, else it waits on evidence (observer_node.py)",
-                               positive),
-    "max_buffer": Param(200, "joint states buffered while waiting for commands", _int_gt0),
-    "clock_reset_s": Param(1.0, "a stamp this far behind the last one is a clock reset (restart) [s]", positive),
-    "diagnostics_period_s": Param(1.0, "sim time between /diagnostics messages [s]", positive),
-}
-
-
-def _make_class():
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
-
-    class _ObserverNode(Node):
-        """The observer as a ROS node; usable in-process (``parameter_overrides``) by tests."""
-
-        def __init__(self, **kwargs):
-            super().__init__(NODE_NAME, **kwargs)
-            self.cfg = declare(self, PARAMS)
-            c = self.cfg
-            self.joints = list(c["joint_names"])
-            if len(self.joints) != 7 or len(set(self.joints)) != 7:
-                from usv_arm_common.node_utils import ParameterError
-                raise ParameterError(f"node '{NODE_NAME}': parameter 'joint_names' must name 7 distinct joints")
-            try:
-                self.obs = TimeConstantObserver(observer_params(c),
-                                                inertia=model_inertia() if c["decouple_with_model"] else None)
-            except ValueError as e:
-                from usv_arm_common.node_utils import ParameterError
-                raise ParameterError(f"node '{NODE_NAME}': {e}") from None
-            self.tc_ns = int(round(c["t_c"] * 1e9))
-            self.lockstep = c["mode"] == "lockstep"
-            self.by_arrival = c["command_time"] == "arrival"
-            if self.by_arrival and self.lockstep:
-                from usv_arm_common.node_utils import ParameterError
-                raise ParameterError(f"node '{NODE_NAME}': parameter 'command_time' is 'arrival'; it needs mode "
-                                     "'realtime' (lockstep pairs by stamp, deterministically)")
-            self.timeout_ns = int(round(c["command_timeout_s"] * 1e9))
-            self.reset_ns = int(round(c["clock_reset_s"] * 1e9))
-            self.diag_ns = int(round(c["diagnostics_period_s"] * 1e9))
-            self.last_msg = None  # the newest T_m message (re-sent with a re-sent tick)
-            self.count = dict(joint_states=0, commands=0, rejected_names=0, rejected_nan=0, duplicates=0,
-                              time_backwards=0, clock_resets=0, stale_commands=0, buffer_overflows=0,
-                              published=0, no_positions=0)
-            self._warned = set()
-            self._reset_state()
-            self._JointState = JointState
-            qos = reliable_qos()
-            self.pub = self.create_publisher(JointState, c["output_topic"], qos)
-            from diagnostic_msgs.msg import DiagnosticArray
-            self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
-            self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
-            self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
-            if not self.lockstep:
-                self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
-            else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)
-                from rclpy.clock import Clock, ClockType
-
-                self.create_timer(0.25, self._on_lockstep_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-        # -- state -------------------------------------------------------------------------------
-        def _reset_state(self):
-            self.buffer = deque()  # (stamp_ns, (qdot, q)) in stamp order, waiting for commands
-            self.commands = {}  # stamp_ns -> qdot_d
-            self.newest_cmd_ns = None
-            self.fed_cmd_ns = None  # newest command stamp handed to the estimator
-            self.last_js_ns = None  # newest accepted joint-state stamp
-            self.stale_now = False
-            self.stale_k_ns = None
-            self.wait_k = None  # lockstep: (the tick whose command the buffer waits for, since when: wall s)
-            self.last_diag_ns = None
-            self.next_tick_ns = None  # lockstep: the next tick whose estimate is published
-
-        def _warn(self, key, text):
-            if key not in self._warned:  # one line per kind; the counters carry the rest
-                self._warned.add(key)
-                self.get_logger().warning(text + " (further ones are only counted in /diagnostics)")
-
-        def _extract(self, msg, what):
-            """7 velocities in our joint order, or None (bad message: counted, warned)."""
-            names = list(msg.name)
-            idx = {n: i for i, n in enumerate(names)}
-            if len(idx) != len(names) or any(j not in idx for j in self.joints) \
-                    or len(msg.velocity) != len(names):
-                self.count["rejected_names"] += 1
-                self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
-                           "(or velocity has another length); message ignored")
-                return None
-            if len(names) != len(self.joints):  # extra unknown names: rejected too (a wiring mistake)
-                self.count["rejected_names"] += 1
-                self._warn("extra_" + what, f"{what}: unknown joint names "
-                           f"{sorted(set(names) - set(self.joints))}; message ignored")
-                return None
-            v = np.array([msg.velocity[idx[j]] for j in self.joints], dtype=float)
-            if not np.all(np.isfinite(v)):
-                self.count["rejected_nan"] += 1
-                self._warn("nan_" + what, f"{what}: NaN/inf velocity; message ignored")
-                return None
-            if what != "joint_states":
-                return v
-            # Positions only feed M(q) of the tick fit: a switch without them (or NaN) is not fitted.
-            q = None
-            if len(msg.position) == len(names):
-                q = np.array([msg.position[idx[j]] for j in self.joints], dtype=float)
-                if not np.all(np.isfinite(q)):
-                    q = None
-            if q is None and self.obs.inertia is not None:
-                self.count["no_positions"] += 1
-                self._warn("pos", "joint_states without finite positions: a command switch there is not fitted")
-            return v, q
-
-        # -- callbacks ---------------------------------------------------------------------------
-        def _on_command(self, msg):
-            try:
-                v = self._extract(msg, "command")
-                if v is None:
-                    return
-                ns = stamp_to_ns(msg.header.stamp)
-                if self.by_arrival and self.last_js_ns is not None:
-                    # It reached this computer after the newest joint state: it acts after that sample.
-                    ns = max(ns, self.last_js_ns + 1)
-                self.count["commands"] += 1
-                self.commands[ns] = v
-                if self.newest_cmd_ns is None or ns > self.newest_cmd_ns:
-                    self.newest_cmd_ns = ns
-                if len(self.commands) > 64:
-                    # Bounded: those already handed to the estimator go first; the unfed ones only past the
-                    # memory guard (a lockstep observer behind the sim still needs each of them).
-                    fed = self.fed_cmd_ns if self.fed_cmd_ns is not None else -1
-                    done = sorted(c for c in self.commands if c <= fed)
-                    for c in done[:-1]:
+    # -- callbacks ---------------------------------------------------------------------------
+    def _on_command(self, msg):
+        try:
+            v = self._extract(msg, "command")
+            if v is None:
+                return
+            ns = stamp_to_ns(msg.header.stamp)
+            if self.by_arrival and self.last_js_ns is not None:
+                # It reached this computer after the newest joint state: it acts after that sample.
+                ns = max(ns, self.last_js_ns + 1)
+            self.count["commands"] += 1
+            self.commands[ns] = v
+            if self.newest_cmd_ns is None or ns > self.newest_cmd_ns:
+                self.newest_cmd_ns = ns
+            if len(self.commands) > 64:
+                # Bounded: those already handed to the estimator go first; the unfed ones only past the
+                # memory guard (a lockstep observer behind the sim still needs each of them).
+                fed = self.fed_cmd_ns if self.fed_cmd_ns is not None else -1
+                done = sorted(c for c in self.commands if c <= fed)
+                for c in done[:-1]:
+                    del self.commands[c]
+                if len(self.commands) > LOCKSTEP_BUFFER_FACTOR * 64:
+                    for c in sorted(self.commands)[:-32]:
                         del self.commands[c]
-                    if len(self.commands) > LOCKSTEP_BUFFER_FACTOR * 64:
-                        for c in sorted(self.commands)[:-32]:
-                            del self.commands[c]
-                self._drain()
-            except Exception as e:  # never crash on a message
-                self._warn("cmd_exc", f"command callback failed: {e}")
+            self._drain()
+        except Exception as e:  # never crash on a message
+            self._warn("cmd_exc", f"command callback failed: {e}")
 
-        def _on_joint_state(self, msg):
-            try:
-                vq = self._extract(msg, "joint_states")
-                if vq is None:
+    def _on_joint_state(self, msg):
+        try:
+            vq = self._extract(msg, "joint_states")
+            if vq is None:
+                return
+            ns = stamp_to_ns(msg.header.stamp)
+            if self.last_js_ns is not None and ns <= self.last_js_ns:
+                if ns == self.last_js_ns:
+                    self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
+                    if self.last_msg is not None and stamp_to_ns(self.last_msg.header.stamp) == ns:
+                        # The sim re-sends a tick when someone has not answered; a controller that
+                        # joined late may lack this tick's T_m, so it is re-sent too.
+                        self.pub.publish(self.last_msg)
                     return
-                ns = stamp_to_ns(msg.header.stamp)
-                if self.last_js_ns is not None and ns <= self.last_js_ns:
-                    if ns == self.last_js_ns:
-                        self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
-                        if self.last_msg is not None and stamp_to_ns(self.last_msg.header.stamp) == ns:
-                            # The sim re-sends a tick when someone has not answered; a controller that
-                            # joined late may lack this tick's T_m, so it is re-sent too.
-                            self.pub.publish(self.last_msg)
-                        return
-                    if self.last_js_ns - ns > self.reset_ns:
-                        self.count["clock_resets"] += 1
-                        self.get_logger().warning(
-                            f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
-                            "observer restarts from nominal T_m")
-                        self.obs.reset_estimate()
-                        self._reset_state()  # also the next tick to publish
-                    else:
-                        self.count["time_backwards"] += 1
-                        self._warn("back", "joint_states stamp went backwards; sample dropped")
-                        return
-                self.count["joint_states"] += 1
-                self.last_js_ns = ns
-                self.buffer.append((ns, vq))
-                if len(self.buffer) > self.cfg["max_buffer"] * (LOCKSTEP_BUFFER_FACTOR if self.lockstep else 1):
-                    self.count["buffer_overflows"] += 1
-                self._drain()
-            except Exception as e:
-                self._warn("js_exc", f"joint_states callback failed: {e}")
+                if self.last_js_ns - ns > self.reset_ns:
+                    self.count["clock_resets"] += 1
+                    self.get_logger().warning(
+                        f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
+                        "observer restarts from nominal T_m")
+                    self.obs.reset_estimate()
+                    self._reset_state()  # also the next tick to publish
+                else:
+                    self.count["time_backwards"] += 1
+                    self._warn("back", "joint_states stamp went backwards; sample dropped")
+                    return
+            self.count["joint_states"] += 1
+            self.last_js_ns = ns
+            self.buffer.append((ns, vq))
+            if len(self.buffer) > self.cfg["max_buffer"] * (LOCKSTEP_BUFFER_FACTOR if self.lockstep else 1):
+                self.count["buffer_overflows"] += 1
+            self._drain()
+        except Exception as e:
+            self._warn("js_exc", f"joint_states callback failed: {e}")
 
-        # -- processing --------------------------------------------------------------------------
-        def _drain(self, now_ns=None):
-            while self.buffer:
-                ns, (v, q) = self.buffer[0]
-                if self.obs.last_time is not None:
-                    if not self.lockstep:
-                        if not self._feed_realtime(ns, now_ns):
-                            return  # wait for the commands before it
-                    else:
-                        k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
-                        if self.fed_cmd_ns is None or self.fed_cmd_ns < k_ns:
-                            if not self._feed_commands(k_ns, ns):
-                                return  # wait for the command
-                self.buffer.popleft()
-                if self.lockstep:
-                    if self.next_tick_ns is None:
-                        self.next_tick_ns = -(-ns // self.tc_ns) * self.tc_ns
-                    while self.next_tick_ns < ns:  # ticks without a sample on them: every sample up to them is in
-                        self._publish(self.next_tick_ns)
-                        self.next_tick_ns += self.tc_ns
-                self.obs.update(ns * 1e-9, v, q)
-                if self.lockstep and ns == self.next_tick_ns:
-                    self._publish(ns)
+    # -- processing --------------------------------------------------------------------------
+    def _drain(self, now_ns=None):
+        while self.buffer:
+            ns, (v, q) = self.buffer[0]
+            if self.obs.last_time is not None:
+                if not self.lockstep:
+                    if not self._feed_realtime(ns, now_ns):
+                        return  # wait for the commands before it
+                else:
+                    k_ns = ((ns - 1) // self.tc_ns) * self.tc_ns  # t_k < stamp <= t_k + t_c
+                    if self.fed_cmd_ns is None or self.fed_cmd_ns < k_ns:
+                        if not self._feed_commands(k_ns, ns):
+                            return  # wait for the command
+            self.buffer.popleft()
+            if self.lockstep:
+                if self.next_tick_ns is None:
+                    self.next_tick_ns = -(-ns // self.tc_ns) * self.tc_ns
+                while self.next_tick_ns < ns:  # ticks without a sample on them: every sample up to them is in
+                    self._publish(self.next_tick_ns)
                     self.next_tick_ns += self.tc_ns
+            self.obs.update(ns * 1e-9, v, q)
+            if self.lockstep and ns == self.next_tick_ns:
+                self._publish(ns)
+                self.next_tick_ns += self.tc_ns
 
-        def _feed_realtime(self, ns, now_ns) -> bool:
-            """Real time: hand the estimator every command stamped before ns once they are all in (a command at
-            or after ns has come) or the wait timed out on ROS time (the last one is held: stale)."""
-            # By arrival, every command placed before ns came before the sample at ns did: nothing to wait for.
-            complete = self.by_arrival or (self.newest_cmd_ns is not None and self.newest_cmd_ns >= ns)
-            now = now_ns if now_ns is not None else self.last_js_ns
-            if not complete and now - ns < self.timeout_ns and len(self.buffer) <= self.cfg["max_buffer"]:
-                return False
-            for c_ns in sorted(c for c in self.commands if c < ns and (self.fed_cmd_ns is None
-                                                                       or c > self.fed_cmd_ns)):
-                self.obs.command(c_ns * 1e-9, self.commands[c_ns])
-                self.fed_cmd_ns = c_ns
-            self.stale_now = not complete
-            if not complete:
-                k_ns = (ns // self.tc_ns) * self.tc_ns
-                if k_ns != self.stale_k_ns:  # counted once per period
-                    self.stale_k_ns = k_ns
-                    self.count["stale_commands"] += 1
-                    self._warn("stale", f"no command after {ns / 1e9:.3f} s within command_timeout_s: the last "
-                               "one is held")
-            return True
-
-        def _on_lockstep_wait(self):
-            try:
-                if self.buffer:
-                    self._drain()
-            except Exception as e:
-                self._warn("timer_exc", f"timer callback failed: {e}")
-
-        def _on_timer(self):
-            """Real time: once per control period of ROS time, whatever the joint states' stamps."""
-            try:
-                now = self.get_clock().now().nanoseconds
-                self._drain(now)
-                self._publish(now)
-            except Exception as e:
-                self._warn("timer_exc", f"timer callback failed: {e}")
-
-        def _feed_commands(self, k_ns, ns) -> bool:
-            """Hand the estimator every command stamped up to t_k, in order; False: wait for the one of t_k."""
-            for c_ns in sorted(c for c in self.commands if c <= k_ns and (self.fed_cmd_ns is None
-                                                                           or c > self.fed_cmd_ns)):
-                self.obs.command(c_ns * 1e-9, self.commands[c_ns])
-                self.fed_cmd_ns = c_ns
-            if self.fed_cmd_ns == k_ns:
-                self.stale_now = False
-                return True
-            # Lockstep decides on evidence alone, so that a run gives the same estimate however the messages
-            # interleave on a loaded machine: a newer command (in-order topic: the one of t_k will not come), or,
-            # with no controller answering at all, command_timeout_s of WALL time; the buffer bound only
-            # guards memory (lockstep_buffer_factor x max_buffer). Real time uses ROS time (_feed_realtime).
-            # While no controller's publisher is matched yet (discovery, or none at all), nothing is on its way:
-            # then command_timeout_s of sim time, measured by newer joint states, as before a controller exists.
-            if self.wait_k is None or self.wait_k[0] != k_ns:
-                self.wait_k = (k_ns, time.monotonic())
-            waited = time.monotonic() - self.wait_k[1]
-            unmatched = self.cmd_sub.get_publisher_count() == 0
-            if (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
-                    or (unmatched and self.last_js_ns - ns >= self.timeout_ns) \
-                    or waited >= max(self.cfg["command_timeout_s"], LOCKSTEP_COMMAND_WAIT_S) \
-                    or len(self.buffer) > LOCKSTEP_BUFFER_FACTOR * self.cfg["max_buffer"]:
-                # It will not come: the drive holds the last command (no switch to fit there).
-                if k_ns != self.stale_k_ns:  # counted once per period
-                    self.stale_k_ns = k_ns
-                    self.count["stale_commands"] += 1
-                    self._warn("stale", f"no command stamped {k_ns / 1e9:.3f} s: the last one is held there")
-                self.stale_now = True
-                self.fed_cmd_ns = k_ns
-                return True
+    def _feed_realtime(self, ns, now_ns) -> bool:
+        """Real time: hand the estimator every command stamped before ns once they are all in (a command at
+        or after ns has come) or the wait timed out on ROS time (the last one is held: stale)."""
+        # By arrival, every command placed before ns came before the sample at ns did: nothing to wait for.
+        complete = self.by_arrival or (self.newest_cmd_ns is not None and self.newest_cmd_ns >= ns)
+        now = now_ns if now_ns is not None else self.last_js_ns
+        if not complete and now - ns < self.timeout_ns and len(self.buffer) <= self.cfg["max_buffer"]:
             return False
+        for c_ns in sorted(c for c in self.commands if c < ns and (self.fed_cmd_ns is None
+                                                                   or c > self.fed_cmd_ns)):
+            self.obs.command(c_ns * 1e-9, self.commands[c_ns])
+            self.fed_cmd_ns = c_ns
+        self.stale_now = not complete
+        if not complete:
+            k_ns = (ns // self.tc_ns) * self.tc_ns
+            if k_ns != self.stale_k_ns:  # counted once per period
+                self.stale_k_ns = k_ns
+                self.count["stale_commands"] += 1
+                self._warn("stale", f"no command after {ns / 1e9:.3f} s within command_timeout_s: the last "
+                           "one is held")
+        return True
 
-        def _publish(self, ns):
-            m = self._JointState()
-            m.header.stamp = ns_to_stamp(ns)
-            m.header.frame_id = "T_m"
-            m.name = list(self.joints)
-            m.position = [float(x) for x in self.obs.T_m]
-            m.velocity = [float(x) for x in self.obs.T_m_std]
-            m.effort = [float(x) for x in self.obs.kappa1]
-            self.pub.publish(m)
-            self.last_msg = m
-            self.count["published"] += 1
-            if self.last_diag_ns is None or ns - self.last_diag_ns >= self.diag_ns or ns < self.last_diag_ns:
-                self.last_diag_ns = ns
-                self._diagnostics(ns)
+    def _on_lockstep_wait(self):
+        try:
+            if self.buffer:
+                self._drain()
+        except Exception as e:
+            self._warn("timer_exc", f"timer callback failed: {e}")
 
-        def _diagnostics(self, ns):
-            T = self.obs.T_m
-            oc = self.obs.counters
-            stale = self.stale_now
-            level = WARN if stale else OK
-            msg = "commands stale: T_m held" if stale else "ok"
-            rel = self.obs.T_m_std / T
-            unsure = [j for j, r in zip(self.joints, rel) if r > 0.5]
-            if unsure and not stale:  # not a fault: the MPC's gate keeps these joints near the nominal T_m
-                msg = (f"T_m uncertain (std > 50 %) on {', '.join(unsure)}: too little excitation for the noise"
-                       if self.obs.counters.periods_updated else "T_m not yet estimated: nominal")
-            if oc.switches > 20 and oc.ticks_short > 0.5 * oc.switches:
-                level = WARN  # the joint states are too sparse for the tick fit: it never gets a window
-                msg = (f"joint states too sparse for the tick fit: {oc.ticks_short} of {oc.switches} command "
-                       "switches had fewer than 7 samples (3 on each side) within window_s; T_m held nominal "
-                       "(publish joint states at >= 500 Hz)")
-            vals = dict(self.count)
-            vals.update({"observer_" + k: v for k, v in oc.as_dict().items()})
-            vals.update(commands_stale=stale, buffered=len(self.buffer),
-                        excitation=[float(x) for x in self.obs.excitation],
-                        T_m=[float(x) for x in T], T_m_spread=float(T.max() - T.min()),
-                        T_m_std=[float(x) for x in self.obs.T_m_std],
-                        command_delay_estimate_s=float(self.obs.command_delay),
-                        estimator=self.obs.p.estimator, decoupled=self.obs.inertia is not None)
-            self.diag_pub.publish(diagnostic_array(ns, NODE_NAME, "uncertainty_observer", level, msg, vals))
+    def _on_timer(self):
+        """Real time: once per control period of ROS time, whatever the joint states' stamps."""
+        try:
+            now = self.get_clock().now().nanoseconds
+            self._drain(now)
+            self._publish(now)
+        except Exception as e:
+            self._warn("timer_exc", f"timer callback failed: {e}")
 
-    return _ObserverNode
+    def _feed_commands(self, k_ns, ns) -> bool:
+        """Hand the estimator every command stamped up to t_k, in order; False: wait for the one of t_k."""
+        for c_ns in sorted(c for c in self.commands if c <= k_ns and (self.fed_cmd_ns is None
+                                                                       or c > self.fed_cmd_ns)):
+            self.obs.command(c_ns * 1e-9, self.commands[c_ns])
+            self.fed_cmd_ns = c_ns
+        if self.fed_cmd_ns == k_ns:
+            self.stale_now = False
+            return True
+        # Lockstep decides on evidence alone, so that a run gives the same estimate however the messages
+        # interleave on a loaded machine: a newer command (in-order topic: the one of t_k will not come), or,
+        # with no controller answering at all, command_timeout_s of WALL time; the buffer bound only
+        # guards memory (lockstep_buffer_factor x max_buffer). Real time uses ROS time (_feed_realtime).
+        # While no controller's publisher is matched yet (discovery, or none at all), nothing is on its way:
+        # then command_timeout_s of sim time, measured by newer joint states, as before a controller exists.
+        if self.wait_k is None or self.wait_k[0] != k_ns:
+            self.wait_k = (k_ns, time.monotonic())
+        waited = time.monotonic() - self.wait_k[1]
+        unmatched = self.cmd_sub.get_publisher_count() == 0
+        if (self.newest_cmd_ns is not None and self.newest_cmd_ns > k_ns) \
+                or (unmatched and self.last_js_ns - ns >= self.timeout_ns) \
+                or waited >= max(self.cfg["command_timeout_s"], LOCKSTEP_COMMAND_WAIT_S) \
+                or len(self.buffer) > LOCKSTEP_BUFFER_FACTOR * self.cfg["max_buffer"]:
+            # It will not come: the drive holds the last command (no switch to fit there).
+            if k_ns != self.stale_k_ns:  # counted once per period
+                self.stale_k_ns = k_ns
+                self.count["stale_commands"] += 1
+                self._warn("stale", f"no command stamped {k_ns / 1e9:.3f} s: the last one is held there")
+            self.stale_now = True
+            self.fed_cmd_ns = k_ns
+            return True
+        return False
 
+    def _publish(self, ns):
+        m = JointState()
+        m.header.stamp = ns_to_stamp(ns)
+        m.header.frame_id = "T_m"
+        m.name = list(self.joints)
+        m.position = [float(x) for x in self.obs.T_m]
+        m.velocity = [float(x) for x in self.obs.T_m_std]
+        m.effort = [float(x) for x in self.obs.kappa1]
+        self.pub.publish(m)
+        self.last_msg = m
+        self.count["published"] += 1
+        if self.last_diag_ns is None or ns - self.last_diag_ns >= self.diag_ns or ns < self.last_diag_ns:
+            self.last_diag_ns = ns
+            self._diagnostics(ns)
 
-def __getattr__(name):  # ObserverNode is built lazily so that importing this module does not import rclpy
-    if name == "ObserverNode":
-        cls = _make_class()
-        globals()["ObserverNode"] = cls
-        return cls
-    raise AttributeError(name)
+    def _diagnostics(self, ns):
+        T = self.obs.T_m
+        oc = self.obs.counters
+        stale = self.stale_now
+        level = WARN if stale else OK
+        msg = "commands stale: T_m held" if stale else "ok"
+        rel = self.obs.T_m_std / T
+        unsure = [j for j, r in zip(self.joints, rel) if r > 0.5]
+        if unsure and not stale:  # not a fault: the MPC's gate keeps these joints near the nominal T_m
+            msg = (f"T_m uncertain (std > 50 %) on {', '.join(unsure)}: too little excitation for the noise"
+                   if self.obs.counters.periods_updated else "T_m not yet estimated: nominal")
+        if oc.switches > 20 and oc.ticks_short > 0.5 * oc.switches:
+            level = WARN  # the joint states are too sparse for the tick fit: it never gets a window
+            msg = (f"joint states too sparse for the tick fit: {oc.ticks_short} of {oc.switches} command "
+                   "switches had fewer than 7 samples (3 on each side) within window_s; T_m held nominal "
+                   "(publish joint states at >= 500 Hz)")
+        vals = dict(self.count)
+        vals.update({"observer_" + k: v for k, v in oc.as_dict().items()})
+        vals.update(commands_stale=stale, buffered=len(self.buffer),
+                    excitation=[float(x) for x in self.obs.excitation],
+                    T_m=[float(x) for x in T], T_m_spread=float(T.max() - T.min()),
+                    T_m_std=[float(x) for x in self.obs.T_m_std],
+                    command_delay_estimate_s=float(self.obs.command_delay),
+                    estimator=self.obs.p.estimator, decoupled=self.obs.inertia is not None)
+        self.diag_pub.publish(diagnostic_array(ns, NODE_NAME, "uncertainty_observer", level, msg, vals))
 
 
 def main(args=None):
-    import sys
-
-    sys.exit(run_node(lambda: __getattr__("ObserverNode")(), NODE_NAME, PARAMS, args))
+    sys.exit(run_node(ObserverNode, NODE_NAME, PARAMS, args))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """usv_state_estimator: /usv/imu (+ /usv/gnss) → /usv/pose, /usv/twist, /usv/accel, as an MRU or INS does.
 
-Only ROS here; the filter is usv_motion_player.estimator. Inputs: sensor_msgs/Imu (angular velocity and specific
+Only ROS here; the filter is usv_motion_player.estimator, the parameter table estimator_params.py. Inputs: sensor_msgs/Imu (angular velocity and specific
 force; an orientation in the message is not used) and, optionally, sensor_msgs/NavSatFix of an RTK antenna
 (status < 0 = no fix; converted to `world` with the datum). Outputs, for each IMU sample and stamped with it: the
 vessel origin's PoseStamped (world), TwistStamped and AccelStamped (usv body axes) — what the controllers read.
@@ -26,98 +26,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, NavSatFix
 
-from usv_arm_common.geodesy import DATUM, geodetic_to_enu, variances_to_sigma
-from usv_arm_common.node_utils import (ERROR, OK, WARN, Param, declare, diagnostic_array, each, non_negative,
-                                       ns_to_stamp, one_of, positive, reliable_qos, run_node, stamp_to_ns)
+from usv_arm_common.geodesy import geodetic_to_enu, variances_to_sigma
+from usv_arm_common.node_utils import (ERROR, OK, WARN, declare, diagnostic_array, ns_to_stamp, reliable_qos,
+                                       run_node, stamp_to_ns)
+from usv_arm_common.rotations import rotation_quat_xyzw
 
-from .estimator import EstimatorParams, UsvStateEstimator, rotation_quat_xyzw
-
-NODE_NAME = "usv_state_estimator"
-_E = EstimatorParams()
-
-
-def _num(v):
-    return None if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else "a number"
-
-
-PARAMS = {
-    "mode": Param("lockstep", "lockstep: use the measurements in stamp order across topics (deterministic); "
-                  "realtime: as they arrive", one_of("lockstep", "realtime")),
-    "imu_topic": Param("/usv/imu", "IMU input (sensor_msgs/Imu: angular velocity, linear acceleration = specific "
-                                   "force, usv axes)"),
-    "gnss_topic": Param("/usv/gnss", "GNSS input (sensor_msgs/NavSatFix of the antenna); '' = IMU only"),
-    "gnss_datum": Param(list(DATUM), "geodetic origin of world (lat, lon [deg], height [m]); world = ENU there",
-                        each(_num, 3)),
-    "sensor_qos": Param("transient_local", "QoS of the sensor subscriptions: transient_local (reliable; what the sim "
-                        "offers, so none is lost to a late match), reliable (a bag's stream passed through), "
-                        "best_effort (a driver publishing with the sensor-data profile)",
-                        one_of("transient_local", "reliable", "best_effort")),
-    "pose_topic": Param("/usv/pose", "output: vessel origin pose (PoseStamped, world)"),
-    "twist_topic": Param("/usv/twist", "output: vessel body velocity (TwistStamped, usv)"),
-    "accel_topic": Param("/usv/accel", "output: vessel body acceleration (AccelStamped, usv)"),
-    "world_frame": Param("world", "frame_id of the pose"),
-    "body_frame": Param("usv", "frame_id of twist and accel"),
-    "imu_rate_hz": Param(100.0, "expected IMU rate [Hz]; a measured rate off by more than 20 % is an error in "
-                                "/diagnostics (the filter still uses the real intervals)", positive),
-    "imu_lever_arm": Param(list(_E.imu_lever_arm), "IMU position in usv [m]", each(_num, 3)),
-    "gnss_lever_arm": Param(list(_E.gnss_lever_arm), "GNSS antenna position in usv [m]", each(_num, 3)),
-    "imu_latency_s": Param(_E.imu_latency_s, "known IMU latency [s]: outputs are extrapolated over it",
-                           non_negative),
-    "gnss_latency_s": Param(_E.gnss_latency_s, "known GNSS latency [s]: a fix stamped s is placed at s - latency",
-                            non_negative),
-    "gyro_noise_density": Param(_E.gyro_noise_density, "filter: gyro white noise [rad/s/sqrt(Hz)]", positive),
-    "accel_noise_density": Param(_E.accel_noise_density, "filter: accelerometer white noise [m/s^2/sqrt(Hz)]",
-                                 positive),
-    "gyro_bias_random_walk": Param(_E.gyro_bias_random_walk, "filter: gyro bias random walk [rad/s/sqrt(s)]",
-                                   positive),
-    "accel_bias_random_walk": Param(_E.accel_bias_random_walk, "filter: accelerometer bias random walk "
-                                    "[m/s^2/sqrt(s)]", positive),
-    "initial_attitude": Param("level", "level: roll and pitch from the first specific force, yaw 0; given: "
-                              "initial_rpy", one_of("level", "given")),
-    "initial_rpy": Param([0.0, 0.0, 0.0], "initial roll, pitch, yaw [rad] (initial_attitude 'given')",
-                         each(_num, 3)),
-    "initial_attitude_sigma": Param(_E.initial_attitude_sigma, "filter: initial attitude sigma [rad]", positive),
-    "initial_gyro_bias_sigma": Param(_E.initial_gyro_bias_sigma, "filter: initial gyro bias sigma [rad/s] (the "
-                                     "unit's turn-on bias class)", positive),
-    "initial_accel_bias_sigma": Param(_E.initial_accel_bias_sigma, "filter: initial accelerometer bias sigma "
-                                      "[m/s^2]; a horizontal bias and a tilt look alike until the deck rotates, so "
-                                      "this bounds the tilt the filter may settle on", positive),
-    "gnss_sigma_floor": Param(_E.gnss_sigma_floor, "a fix is never trusted below this sigma [m]", positive),
-    "gnss_gate": Param(_E.gnss_gate, "a fix whose innovation's NIS exceeds this is rejected (3 dof)", positive),
-    "free_rate_hz": Param(_E.free_rate_hz, "without GNSS: rate of the damping pseudo-measurements [Hz]", positive),
-    "free_position_sigma": Param(_E.free_position_sigma, "without GNSS: sigma of the zero-mean position "
-                                 "pseudo-measurement [m]; sets the heave high-pass", positive),
-    "outage_position_sigma": Param(_E.outage_position_sigma, "in a GNSS outage: sigma of the pull to the mean "
-                                   "position before it [m] (loose: the velocity is well known, dead reckoning first)",
-                                   positive),
-    "gravity_sigma": Param(_E.gravity_sigma, "without GNSS: wave accelerations as noise on the gravity vector "
-                           "[m/s^2]", positive),
-    "heading_aiding": Param(_E.heading_aiding, "mean_course: yaw weakly to 0 once a second (world's x is the "
-                            "vessel's mean course); none", one_of("mean_course", "none")),
-    "heading_sigma": Param(_E.heading_sigma, "sigma of that heading pseudo-measurement [rad]", positive),
-    "output_smoothing_s": Param(_E.output_smoothing_s, "corrections reach the published estimate over this time "
-                                "constant [s] (0: at once; a fix then steps the pose every GNSS epoch)",
-                                non_negative),
-    "min_subscribers": Param(0, "use no measurement until the pose output has this many subscribers (an estimate "
-                             "published before the controller listens is lost to it)",
-                             lambda v: None if isinstance(v, int) and v >= 0 else "an integer >= 0"),
-    "lockstep_input_timeout_s": Param(5.0, "lockstep: wall seconds an IMU sample waits for the GNSS epoch that "
-                                      "covers it before the GNSS is declared absent (until it is heard again)",
-                                      positive),
-    "lockstep_startup_timeout_s": Param(60.0, "lockstep: the same wait within this many wall seconds of the first "
-                                        "IMU sample (while the graph starts on a busy machine the sim may take "
-                                        "seconds to reach the next GNSS epoch; going on without it then would "
-                                        "change the run)", positive),
-    "diagnostics_period_s": Param(1.0, "period of /diagnostics [s] (wall)", positive),
-    "log_throttle_s": Param(5.0, "minimum wall seconds between two warnings of the same kind", positive),
-}
-
-
-def estimator_params(p: dict) -> EstimatorParams:
-    keys = {f for f in EstimatorParams.__dataclass_fields__}
-    kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in p.items() if k in keys}
-    return EstimatorParams(**kw)
-
+from .estimator import UsvStateEstimator
+from .estimator_params import NODE_NAME, PARAMS, estimator_params
 
 class EstimatorNode(Node):
     """The estimator as a node. ``overrides``: {param: value} (tests and scripts; YAML and the CLI work as usual)."""
