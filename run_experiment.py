@@ -138,7 +138,10 @@ def sim_config(overrides: dict | None = None) -> dict:
     parameter overrides of the sim on top."""
     import yaml
 
-    return {**yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"],
+    from gen3_sim.params import PARAMS
+
+    defaults = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in PARAMS.items()}
+    return {**defaults, **yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"],
             **(overrides or {})}
 
 
@@ -594,11 +597,11 @@ def make_in_process_nodes(run: Run, context) -> list:
     from arm_mpc_controller.controller_node import ControllerNode
     from gen3_sim.sim_node import SimNode
     from uncertainty_observer.observer_node import ObserverNode
-    from usv_motion_player.player_node import make_player
+    from usv_motion_player.player_node import PlayerNode
 
     nodes = [
         SimNode(context=context),
-        make_player(context=context),
+        PlayerNode(context=context),
         ObserverNode(context=context),
         ControllerNode(run.controller_node, context=context),
     ]

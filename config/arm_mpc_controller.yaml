@@ -1,5 +1,5 @@
 # Parameters of arm_mpc_controller's nodes: mpc_node, ik_node and dls_node, one entry each. Every parameter has its
-# default in the nodes' table (controller_node.py PARAMS, listed with its meaning and range in docs/parameters.md);
+# default in the nodes' table (arm_mpc_controller/params.py, listed with its meaning and range in docs/parameters.md);
 # put here what this installation changes, under the node it is for. A world file (config/worlds/) changes them
 # per experiment, and `run_experiment.py` gives each run's own on top. Pass this file with
 #   ros2 run arm_mpc_controller mpc_node --ros-args --params-file config/arm_mpc_controller.yaml

@@ -37,7 +37,7 @@ def node_specs() -> dict:
     from gen3_sim.params import PARAMS as SIM
     from uncertainty_observer.params import PARAMS as OBSERVER
     from usv_motion_player.estimator_params import NODE_NAME as EST, PARAMS as ESTIMATOR
-    from usv_motion_player.player_node import PARAMS as PLAYER
+    from usv_motion_player.player_params import PARAMS as PLAYER
 
     specs = {"sim_node": SIM, "player_node": PLAYER, "observer_node": OBSERVER, EST: ESTIMATOR}
     for n in ("mpc_node", "ik_node", "dls_node"):

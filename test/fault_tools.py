@@ -621,13 +621,13 @@ def scenario_clock_backwards(domain: int) -> dict:
     from geometry_msgs.msg import PoseStamped
     from rosgraph_msgs.msg import Clock
     from usv_arm_common.node_utils import ns_to_stamp, reliable_qos
-    from usv_motion_player.player_node import make_player
+    from usv_motion_player.player_node import PlayerNode
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     try:
         ex = rexp.make_executor_for(ctx)
-        player = make_player(context=ctx, bag_path=str(BAGS["inner_bay"]), mode="lockstep", passthrough=False)
+        player = PlayerNode(context=ctx, bag_path=str(BAGS["inner_bay"]), mode="lockstep", passthrough=False)
         probe = rclpy.create_node("clock_probe", context=ctx)
         stamps: list[int] = []
         probe.create_subscription(PoseStamped, "/usv/pose", lambda m: stamps.append(_ns(m.header.stamp)),

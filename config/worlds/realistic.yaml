@@ -58,7 +58,7 @@ nodes:
     payload_mass: 1.0
     payload_com: [0.0, 0.0, 0.05]
     payload_radius: 0.15
-    # Gearbox inertias known to +-25 % (the armature is an estimate: gen3_sim/model.py), link masses to +-5 %
+    # Gearbox inertias known to +-25 % (the armature is an estimate: usv_arm_common/model.py), link masses to +-5 %
     # (CAD figures against a real arm with cables), drawn per run from plant_seed.
     armature_error: 0.25
     link_mass_error: 0.05

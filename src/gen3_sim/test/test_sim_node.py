@@ -217,15 +217,16 @@ def test_bad_parameters_file_exits_2(tmp_path, capsys):
     assert "physics_dt" in err and len(err.strip().splitlines()) == 1
 
 
-def test_config_file_matches_table():
+def test_config_file_holds_known_parameters_with_valid_values():
+    # config/gen3_sim.yaml holds what an installation changes; the defaults live in the table (docs/parameters.md).
     import pathlib
 
     import yaml
 
     cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "gen3_sim.yaml"
-    values = yaml.safe_load(cfg.read_text())["sim_node"]["ros__parameters"]
-    assert set(values) == set(PARAMS)
-    nu.check_params_file(str(cfg), "sim_node", PARAMS)
+    assert set(yaml.safe_load(cfg.read_text())) == {"sim_node"}
+    values = nu.check_params_file(str(cfg), "sim_node", PARAMS)
+    assert values and set(values) <= set(PARAMS)
 
 
 def test_realtime_joint_states_off_the_grid_with_phase_jitter_drops_and_interpolated_states():

@@ -132,7 +132,8 @@ def test_positions_feed_the_decoupling_and_missing_ones_are_counted(rig):
                                   for d in diags for kv in d.status[0].values))
 
 
-def test_config_file_matches_table():
+def test_config_file_holds_known_parameters_with_valid_values():
+    # config/uncertainty_observer.yaml holds what an installation changes; the defaults live in the table.
     import pathlib
 
     import yaml
@@ -141,11 +142,9 @@ def test_config_file_matches_table():
     from uncertainty_observer.params import PARAMS
 
     cfg = pathlib.Path(__file__).resolve().parents[3] / "config" / "uncertainty_observer.yaml"
-    values = yaml.safe_load(cfg.read_text())["observer_node"]["ros__parameters"]
-    assert set(values) == set(PARAMS)
-    nu.check_params_file(str(cfg), "observer_node", PARAMS)
-    for k, p in PARAMS.items():
-        assert values[k] == (list(p.default) if isinstance(p.default, tuple) else p.default), k
+    assert set(yaml.safe_load(cfg.read_text())) == {"observer_node"}
+    values = nu.check_params_file(str(cfg), "observer_node", PARAMS)
+    assert values and set(values) <= set(PARAMS)
 
 
 def test_independent_mode_has_no_inertia():

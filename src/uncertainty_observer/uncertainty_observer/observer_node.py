@@ -43,6 +43,10 @@ from usv_arm_common.node_utils import (OK, WARN, ParameterError, declare, diagno
 # lockstep's critical path for laws that do not wait for its T_m, so it may fall behind the sim for a while.
 LOCKSTEP_COMMAND_WAIT_S = 2.0
 LOCKSTEP_BUFFER_FACTOR = 100
+# Lockstep: the depth of the input queues. A law that takes its T_m elsewhere (mpc_true_tm: the sim's) does not
+# wait for this node, which may then fall behind the sim on a loaded machine; a keep-last queue that overflows
+# drops the oldest samples, and the estimate would differ between identical runs. 20 s of 1 kHz joint states.
+LOCKSTEP_QUEUE_DEPTH = 20000
 
 
 class ObserverNode(Node):
@@ -74,8 +78,9 @@ class ObserverNode(Node):
         qos = reliable_qos()
         self.pub = self.create_publisher(JointState, c["output_topic"], qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
-        self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, qos)
-        self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, qos)
+        in_qos = reliable_qos(LOCKSTEP_QUEUE_DEPTH) if c["mode"] == "lockstep" else qos
+        self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, in_qos)
+        self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, in_qos)
         if not self.lockstep:
             self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
         else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)

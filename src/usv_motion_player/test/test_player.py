@@ -38,10 +38,10 @@ class Harness:
         from rosgraph_msgs.msg import Clock
 
         from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
-        from usv_motion_player import player_node
+        from usv_motion_player.player_node import PlayerNode
 
         self.stamp_to_ns = stamp_to_ns
-        self.player = player_node.make_player(context=ctx, **player_params)
+        self.player = PlayerNode(context=ctx, **player_params)
         self.node = Node("fake_clock_master", context=ctx)
         qos = reliable_qos()
         self.clock_pub = self.node.create_publisher(Clock, "/clock", qos)
