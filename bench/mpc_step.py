@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Cost of one MPC control period, vectorised + warm-started OSQP (MPC) against the textbook build (NaiveMPC).
 
-One "step" is the whole work of a control period: FK and Jacobian from the Gen3 model, the condensed prediction
-matrices, the OSQP update and solve. The sequence is realistic: a kinematic plant (joints as 50 ms first-order
-lags at 1 kHz, usv_arm_common.lag.LagJointPlant) tracks the task's 0.5 m circle while the base heaves, rolls
-and pitches sinusoidally (sea-state-3-like amplitudes), with N_p = 20, N_c = 10. The MPC closes the loop; the
-naive build solves the very same problem right after each MPC step (interleaved, so both see the same machine
-load) with a fresh OSQP setup each time. The reference X_d is prepared before the timed section (it is the
-predictor's and the reference's work, not the MPC's).
+One "step" is the MPC's whole share of a controller tick (controllers.Controller.prepare/finish): FK and Jacobian
+from the Gen3 model, then MPC.solve with the facade's null-space posture velocity and joint-limit command bounds
+(the condensed prediction matrices, the OSQP update and solve). The sequence is realistic: a kinematic plant
+(joints as 50 ms first-order lags at 1 kHz, usv_arm_common.lag.LagJointPlant) tracks the task's 0.5 m circle while
+the base heaves, rolls and pitches sinusoidally (sea-state-3-like amplitudes), with N_p = 20, N_c = 10 and the
+node's default of no OSQP time limit. The MPC closes the loop; the naive build solves the very same problem right
+after each MPC step (interleaved, so both see the same machine load) with a fresh OSQP setup each time. The
+reference X_d, the posture velocity and the joint-limit bounds are prepared before the timed section (the
+predictor's, the reference's and the facade's work, not the MPC's). The MPC's T_m is the nominal one, as the
+fixed-T_m laws pass it; ``--varying-tm`` feeds a T_m that changes every period, as an observer's estimate does.
 
     .venv/bin/python bench/mpc_step.py            # table
     .venv/bin/python bench/mpc_step.py --json     # one JSON object
@@ -31,23 +34,11 @@ for pkg in ("usv_arm_common", "gen3_sim", "arm_mpc_controller"):
 import numpy as np  # noqa: E402
 
 from arm_mpc_controller.mpc import MPC, MPCParams, NaiveMPC  # noqa: E402
-from arm_mpc_controller.reference import so3_log  # noqa: E402
 from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant  # noqa: E402
 from usv_arm_common.model import Q_HOME, load_gen3_model  # noqa: E402
+from usv_arm_common.rotations import rot_x, rot_y, rot_z, so3_log  # noqa: E402
 
 BASE_OFFSET = np.array([0.0, 0.0, 0.3])
-
-
-def _rot(axis: int, ang: np.ndarray) -> np.ndarray:
-    c, s = np.cos(ang), np.sin(ang)
-    R = np.zeros(np.shape(ang) + (3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    R[..., axis, axis] = 1.0
-    R[..., i, i] = c
-    R[..., j, j] = c
-    R[..., i, j] = -s
-    R[..., j, i] = s
-    return R
 
 
 def reference_in_base(t: np.ndarray, heave=0.15, roll=np.radians(4.0), pitch=np.radians(3.0)):
@@ -59,8 +50,8 @@ def reference_in_base(t: np.ndarray, heave=0.15, roll=np.radians(4.0), pitch=np.
     t = np.asarray(t, dtype=float)
     th = 2 * np.pi * t / 20.0
     p_w = np.stack([0.5 * np.cos(th), 0.5 * np.sin(th), np.full_like(th, 0.8)], axis=-1)
-    R_w = _rot(2, th)
-    R_u = _rot(0, roll * np.sin(2 * np.pi * t / 6.0)) @ _rot(1, pitch * np.sin(2 * np.pi * t / 4.5))
+    R_w = rot_z(th)
+    R_u = rot_x(roll * np.sin(2 * np.pi * t / 6.0)) @ rot_y(pitch * np.sin(2 * np.pi * t / 4.5))
     o_u = np.stack([np.zeros_like(t), np.zeros_like(t), heave * np.sin(2 * np.pi * t / 5.0)], axis=-1)
     o_b = o_u + R_u @ BASE_OFFSET
     R_bT = np.swapaxes(R_u, -1, -2)
@@ -113,7 +104,7 @@ def tune_baselines(seconds: float = 8.0) -> None:
     model = load_gen3_model()
     steps = int(seconds / 0.01)
     p0, R0 = model.fk(Q_HOME)
-    step = (p0 + np.array([0.05, 0.0, 0.0]), R0 @ _rot(0, np.radians(3.0)))
+    step = (p0 + np.array([0.05, 0.0, 0.0]), R0 @ rot_x(np.radians(3.0)))
 
     def law(ctrl, ff):
         def control(t, q, qd, p, R, J, u_prev):
@@ -144,32 +135,59 @@ def tune_baselines(seconds: float = 8.0) -> None:
               f"{1000 * sp_[-1]:14.2f}")
 
 
-def run(steps: int, warmup: int = 50) -> dict:
+def facade_terms(model, period: float = 20.0, gain: float = 1.0, margin: float = 0.05, limit_time: float = 0.25):
+    """The facade's per-tick inputs to MPC.solve besides the state, with ControllerConfig's defaults
+    (Controller.posture_velocity, joint_limit_bounds): returns f(t, q) -> (u_posture, u_bounds or None)."""
+    sign = float(np.sign(model.jacobian(Q_HOME)[5, 0]) or 1.0)  # joint 1 turned with the circle ("follow")
+    omega = 2.0 * np.pi / period
+    u_max = model.velocity_limits
+
+    def terms(t, q):
+        q_p, qd_p = Q_HOME.copy(), np.zeros(model.n)
+        q_p[0] += sign * omega * t
+        qd_p[0] = sign * omega
+        with np.errstate(invalid="ignore"):  # continuous joints: ±inf limits
+            hi = np.clip((model.upper - margin - q) / limit_time, -u_max, u_max)
+            lo = np.clip((model.lower + margin - q) / limit_time, -u_max, u_max)
+        bounds = None if np.all(hi >= u_max) and np.all(lo <= -u_max) else (np.minimum(lo, hi), hi)
+        return qd_p + gain * (q_p - q), bounds
+    return terms
+
+
+def run(steps: int, warmup: int = 50, varying_tm: bool = False) -> dict:
     model = load_gen3_model()
-    prm = MPCParams(u_max=tuple(model.velocity_limits), du_max=tuple(model.acceleration_limits * 0.01))
+    # max_solve_time_s 0: the node's default (no wall-clock limit, so the sequence does not depend on the load).
+    prm = MPCParams(u_max=tuple(model.velocity_limits), du_max=tuple(model.acceleration_limits * 0.01),
+                    max_solve_time_s=0.0)
     mpc = MPC(model.n, prm)
     naive = NaiveMPC(model.n, prm)
-    T_m = np.full(model.n, NOMINAL_T_M)
-    plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_m, dt=0.001)
+    T_plant = np.full(model.n, NOMINAL_T_M)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_plant, dt=0.001)
+    terms = facade_terms(model)
     u_prev = np.zeros(model.n)
     # The home pose is on the reference at t = 0: the sequence is tracking, not a large initial transient.
     times_mpc, times_naive, statuses, iters, errs = [], [], {}, [], []
+    bounded = 0
     for k in range(steps + warmup):
         t = k * prm.t_c
         q, qd = plant.q.copy(), plant.qd.copy()
         p_now, R_now = model.fk(q)  # reference prep (outside the timed step) needs R0
         X_d = horizon_reference(t, R_now, prm.N_p, prm.t_c)
+        u_posture, u_bounds = terms(t, q)
+        # An estimate that drifts by a few per cent and is new every period (as the observer's is), or the nominal.
+        T_m = T_plant * (1.0 + 0.03 * np.sin(2 * np.pi * t / 4.0 + np.arange(model.n))) if varying_tm else T_plant
         t0 = time.perf_counter()
         p, R, J = model.fk_jacobian(q)
         x0 = np.concatenate([p, np.zeros(3)])
-        res = mpc.solve(J, x0, qd, T_m, X_d, u_prev)
+        res = mpc.solve(J, x0, qd, T_m, X_d, u_prev, u_posture, u_bounds)
         dt = time.perf_counter() - t0
         if k >= warmup:
             # The naive build on the very same problem, right after: both see the same machine load.
             t1 = time.perf_counter()
             p, R, J = model.fk_jacobian(q)
-            naive.solve(J, np.concatenate([p, np.zeros(3)]), qd, T_m, X_d, u_prev)
+            naive.solve(J, np.concatenate([p, np.zeros(3)]), qd, T_m, X_d, u_prev, u_posture, u_bounds)
             times_naive.append(time.perf_counter() - t1)
+            bounded += u_bounds is not None
             times_mpc.append(dt)
             statuses[res.status] = statuses.get(res.status, 0) + 1
             iters.append(res.iterations)
@@ -189,6 +207,8 @@ def run(steps: int, warmup: int = 50) -> dict:
         "speedup": float(np.percentile(ns, 50) / np.percentile(ms, 50)),
         "mpc_iterations_p50": float(np.percentile(iters, 50)),
         "mpc_statuses": statuses,
+        "joint_limit_bounded_fraction": bounded / steps,
+        "varying_tm": varying_tm,
         "tracking_error_mean_cm": float(np.mean(errs) * 100),
         "cpu_count": os.cpu_count(),
     }
@@ -198,6 +218,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     ap.add_argument("--steps", type=int, default=2000, help="timed control periods (default 2000)")
+    ap.add_argument("--varying-tm", action="store_true",
+                    help="feed the MPC a T_m that changes every period (as an observer's estimate does)")
     ap.add_argument("--tune-baselines", action="store_true",
                     help="instead: sweep the IK baselines' gains in closed loop and print a table")
     a = ap.parse_args(argv)
@@ -207,11 +229,13 @@ def main(argv=None) -> int:
     if a.steps < 1:
         print("mpc_step.py: --steps must be >= 1", file=sys.stderr)
         return 2
-    out = run(a.steps)
+    out = run(a.steps, varying_tm=a.varying_tm)
     if a.json:
         print(json.dumps(out))
         return 0
-    print(f"MPC step, N_p={out['N_p']} N_c={out['N_c']}, {out['steps']} control periods")
+    print(f"MPC step, N_p={out['N_p']} N_c={out['N_c']}, {out['steps']} control periods, "
+          f"{'varying' if out['varying_tm'] else 'nominal'} T_m, joint-limit bounds on "
+          f"{100 * out['joint_limit_bounded_fraction']:.0f} % of them")
     print(f"{'':24}{'p50 [ms]':>10}{'p99 [ms]':>10}")
     print(f"{'MPC (vectorised, warm)':24}{out['mpc_step_p50_ms']:10.3f}{out['mpc_step_p99_ms']:10.3f}")
     print(f"{'naive (loops, setup)':24}{out['naive_step_p50_ms']:10.3f}{out['naive_step_p99_ms']:10.3f}")

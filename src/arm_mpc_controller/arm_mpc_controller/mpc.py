@@ -19,7 +19,9 @@ BLAS products for the Hessian): no Python loop over the horizon. Decision variab
 and on Δu (which includes u(0) - u_prev).
 
 OSQP is set up once, with a structurally dense upper-triangular Hessian, so every period only
-``update(Px=, q=, l=, u=)`` runs (A never changes), warm-started from the previous solution.
+``update(Px=, q=, l=, u=)`` runs (A never changes), warm-started from the previous solution. The part that depends
+on T_m only (the Toeplitz arrays and their Gram products) is kept while T_m repeats bit for bit (fixed-T_m laws);
+buffers and index tables made once replace per-period allocation, concatenation and fancy indexing.
 
 Departures from the paper, and why:
 * ``R_u``: a small weight on u itself (default 1e-3). The paper's cost has none; on a redundant arm a null-space
@@ -181,6 +183,15 @@ class _Problem:
         self.A.sort_indices()
 
 
+_sum, _min, _max = np.add.reduce, np.minimum.reduce, np.maximum.reduce  # without np.sum's Python wrapper
+_dot = np.dot
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """np.all(np.isfinite(a)) at under half the cost when it holds: a finite sum means every element is finite."""
+    return math.isfinite(_sum(a, axis=None)) or bool(np.isfinite(a).all())
+
+
 def fallback_command(u_prev, target, u_max, du_max) -> np.ndarray:
     """target moved at most du_max from u_prev, then clipped to ±u_max: inside both bounds if |u_prev| <= u_max."""
     # np.minimum/np.maximum: same result as np.clip at a third of its call overhead (hot path).
@@ -205,7 +216,6 @@ class MPC:
         kk = np.arange(Np)[:, None]
         cc = np.arange(Nc)[None, :]
         self._toep = np.where(kk >= cc, kk - cc, Np)  # (Np, Nc)
-        self._zero_col = np.zeros((n, 1))
         self._lag = LiftedLag(self.t_c, Np)
         # u(m) = u_prev + Σ_c M[m, c] Δu(c): Δu(c) acts from period c on; after N_c the last u is held.
         M = (np.arange(Nc)[None, :] <= np.minimum(np.arange(Np), Nc - 1)[:, None]).astype(float)
@@ -223,10 +233,42 @@ class MPC:
         self._Px_const = blocks[rows, cols]
         self._P_indptr = np.concatenate([[0], np.cumsum(np.arange(1, nz + 1))]).astype(np.int64)
         self._reach = np.arange(1, Nc + 1)[:, None] * self.du_max[None, :]
-        self._lo = np.concatenate([-np.tile(self.du_max, Nc), np.zeros(nz)])
-        self._hi = np.concatenate([np.tile(self.du_max, Nc), np.zeros(nz)])
+        self._reach_tmp = np.empty((Nc, n))
+        self._l = np.concatenate([-np.tile(self.du_max, Nc), np.zeros(nz)])
+        self._u = np.concatenate([np.tile(self.du_max, Nc), np.zeros(nz)])
+        self._l_u, self._u_u = self._l[nz:].reshape(Nc, n), self._u[nz:].reshape(Nc, n)  # the u(c) rows
+        self._neg_u_max = -self.u_max
+        tol = 10.0 * params.eps_abs + 1e-9  # a bound counts as active within the solver's tolerance
+        self._active_at = np.stack([self.du_max - tol, self.u_max - tol])[:, None, :]  # |Δu|, |u| above: active
+        self._mag = np.empty((2, Nc, n))
+        self._mag_active = np.empty((2, Nc, n), dtype=bool)
+        self._zeros = np.zeros(n)  # u_pref's default (never written)
+        # Hot-path tables and buffers, so that a period neither allocates the prediction arrays nor loops.
+        # One gather fills, from [Hc | 0] and [Vc | 0] (self._resp, column N_p stays 0 for k <= c), the Toeplitz
+        # arrays in the layouts the products below need: AdT, AvT ((i,c), k), contiguous, and Pd, Pv [i, k, c]
+        # as views of (k, c, i) memory, the strides numpy's fancy indexing gave them (numpy's own loop then
+        # forms the gradient's sums, not BLAS, in the same order as before).
+        Np1 = Np + 1
+        idx_T = (np.arange(n)[:, None, None] * Np1 + self._toep.T[None, :, :]).reshape(-1)  # (n, Nc, Np)
+        idx_P = (np.arange(n)[None, None, :] * Np1 + self._toep[:, :, None]).reshape(-1)  # (Np, Nc, n)
+        self._gather = np.concatenate([idx_T, idx_T + n * Np1, idx_P, idx_P + n * Np1])
+        self._resp = np.zeros((2, n, Np1))
+        self._toep_arrays = np.empty(self._gather.size)
+        m = n * Nc * Np
+        self._AdvT = self._toep_arrays[:2 * m].reshape(2, nz, Np)  # AdT and AvT
+        self._PdPv = self._toep_arrays[2 * m:].reshape(2, Np, Nc, n).transpose(0, 3, 1, 2)  # [s, i, k, c]
+        # G = [AdT AdTᵀ, AvT AvTᵀ], indexed [(i,c), (j,d)]: its entries in the upper triangle of P, for the T_m
+        # they were made with.
+        self._G_tri = np.concatenate([self._triu_from_H, self._triu_from_H + nz * nz])
+        self._G_upper = None
+        self._T_m_key = b""
+        self._W = np.empty((2, n, n))  # Jᵀ Q_x J and Jᵀ Q_v J
+        W_tri = ir * n + jc
+        self._W_tri = np.concatenate([W_tri, W_tri + n * n])
+        self._ntri = rows.size
+        self._gw = np.empty((2, Np, n))  # Q-weighted errors through J, per period and joint
         self._solver: osqp.OSQP | None = None
-        self._ext = None  # the compiled solver inside self._solver (see solve)
+        self._ext = None  # the compiled solver inside self._solver (see _osqp_solve)
         # Fallback state: last accepted plan and how many periods old it is.
         self._plan: np.ndarray | None = None  # (Nc, n)
         self._plan_age = 0
@@ -246,50 +288,74 @@ class MPC:
         nz = self._prob.nz
         P = np.zeros((nz, nz))
         P[self._triu_rows, self._triu_cols] = Px
-        return P + np.triu(P, 1).T, g, lo, hi
+        return P + np.triu(P, 1).T, g, lo.copy(), hi.copy()
 
     def _pref(self, u_pref):
         return np.zeros(self.n) if u_pref is None else np.asarray(u_pref, dtype=float).reshape(-1)
 
     def _build(self, J, x0, qd0, T_m, X_d, u_prev, u_pref, u_bounds=None):
-        """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u.
+        """The hot path: upper triangle of P in OSQP's CSC order (Px), q, l, u (Px and q new; l, u buffers).
 
         The lag's closed forms per joint, k = 1..N_p periods ahead (lag.LiftedLag): the q̇ and Δq responses Vc, Hc
         to a unit step of u held from period 0 on, and the free response (u held at u_prev). A Δu applied from
         period c on acts like such a step started c periods later, so the prediction matrices are Toeplitz in
         (k - c) and are filled by indexing these two vectors: no loop, no matrix power.
+
+        Every product keeps its operands' shapes and memory layouts (hence the buffers' shapes), so numpy picks the
+        same BLAS routine with the same arguments and each sum is formed in the same order: OSQP gets the same
+        doubles, and the commands stay bit for bit those of a plain numpy build of the same formulas
+        (test_mpc.py checks the QP against NaiveMPC's).
         """
         n, Np, Nc = self.n, self.N_p, self.N_c
         Vc, Hc, d_free, v_free = self._lag.predict(T_m, qd0, u_prev)  # (n, Np) each
-        # Pd[i, k-1, c]: weight of Δu_i(c) in Δq_i(k) (zero for k <= c), Pv the same for q̇_i(k).
-        Pd = np.concatenate([Hc, self._zero_col], axis=1)[:, self._toep]
-        Pv = np.concatenate([Vc, self._zero_col], axis=1)[:, self._toep]
-        e_x = x0 + d_free.T @ J.T - X_d[:, :6]  # (Np, 6) predicted pose error
-        e_v = v_free.T @ J.T - X_d[:, 6:]
-        # Hessian: H[(c,i),(d,j)] = W_x[i,j] Σ_k Pd[i,k,c] Pd[j,k,d] + (same for v), W = Jᵀ Q J.
-        Wx = (J.T * self._Qx) @ J
-        Wv = (J.T * self._Qv) @ J
-        AdT = Pd.transpose(0, 2, 1).reshape(n * Nc, Np)  # ((i,c), k), contiguous: BLAS's fast layout
-        AvT = Pv.transpose(0, 2, 1).reshape(n * Nc, Np)
-        H = (AdT @ AdT.T).reshape(n, Nc, n, Nc) * Wx[:, None, :, None]  # indexed [i, c, j, d]
-        H += (AvT @ AvT.T).reshape(n, Nc, n, Nc) * Wv[:, None, :, None]
-        # Gather the upper triangle straight from [i, c, j, d] order and add the constant R / R_u blocks.
-        Px = H.reshape(-1)[self._triu_from_H] + self._Px_const
-        gx = (e_x * self._Qx) @ J  # (Np, n)
-        gv = (e_v * self._Qv) @ J
-        # g[c, i] = Σ_k Pd[i, k, c] gx[k, i] + (the same for v): one batched product per joint
-        g = (np.matmul(gx.T[:, None, :], Pd) + np.matmul(gv.T[:, None, :], Pv))[:, 0, :].T
-        g = g + self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :]
-        lo = self._lo.copy()
-        hi = self._hi.copy()
+        key = T_m.tobytes()
+        if key != self._T_m_key:  # the T_m-only part: redone only when T_m changes (fixed-T_m laws keep it)
+            resp = self._resp
+            resp[0, :, :Np] = Hc
+            resp[1, :, :Np] = Vc
+            # AdT[(i,c), k] = Pd[i, k, c]: weight of Δu_i(c) in Δq_i(k) (zero for k <= c); AvT, Pv for q̇_i(k).
+            resp.take(self._gather, out=self._toep_arrays, mode="clip")  # "clip": no temporary copy for out=
+            AdvT = self._AdvT
+            G = np.matmul(AdvT, AdvT.transpose(0, 2, 1))  # one syrk each: A Aᵀ of a contiguous A
+            self._G_upper = G.take(self._G_tri)
+            self._T_m_key = key
+        # Predicted pose and velocity errors (Np, 6). np.dot: the same BLAS call as @ at less overhead.
+        e_x = _dot(d_free.T, J.T)
+        e_x += x0
+        e_x -= X_d[:, :6]
+        e_v = _dot(v_free.T, J.T)
+        e_v -= X_d[:, 6:]
+        # Hessian: H[(c,i),(d,j)] = W_x[i,j] Σ_k Pd[i,k,c] Pd[j,k,d] + (same for v), W = Jᵀ Q J; its upper
+        # triangle from the gathered G entries (element-wise products do not care about the order), plus the
+        # constant R / R_u blocks.
+        W = self._W
+        W[0] = _dot(J.T * self._Qx, J)
+        W[1] = _dot(J.T * self._Qv, J)
+        GW = self._G_upper * W.take(self._W_tri)
+        Px = GW[:self._ntri]
+        Px += GW[self._ntri:]
+        Px += self._Px_const
+        # g[c, i] = Σ_k Pd[i, k, c] gx[k, i] + (the same for v), gx = (e_x Q_x) J: batched vector-matrix products
+        e_x *= self._Qx
+        e_v *= self._Qv
+        gw = self._gw
+        gw[0] = _dot(e_x, J)
+        gw[1] = _dot(e_v, J)
+        gg = np.matmul(gw.transpose(0, 2, 1)[:, :, None, :], self._PdPv)  # (2, n, 1, Nc)
+        g = np.empty((Nc, n))
+        np.add((gg[0] + gg[1])[:, 0, :].T, self._Mt1[:, None] * (self._Ru * (u_prev - u_pref))[None, :], out=g)
+        # l and u: the Δu rows never change, the u rows are written in place (build_qp hands out copies).
+        lo, hi = self._l, self._u
         if u_bounds is None:
-            lo[self._prob.nz:].reshape(Nc, n)[:] = -self.u_max - u_prev
-            hi[self._prob.nz:].reshape(Nc, n)[:] = self.u_max - u_prev
+            np.subtract(self._neg_u_max, u_prev, out=self._l_u)
+            np.subtract(self.u_max, u_prev, out=self._u_u)
         else:  # tighter command bounds (joint limits), never tighter than what Δu can reach by period c
-            reach = self._reach  # (Nc, n): (c+1) du_max
+            reach, t = self._reach, self._reach_tmp  # (Nc, n): (c+1) du_max
             u_lo, u_hi = u_bounds
-            lo[self._prob.nz:].reshape(Nc, n)[:] = np.minimum(np.maximum(u_lo, -self.u_max), u_prev + reach) - u_prev
-            hi[self._prob.nz:].reshape(Nc, n)[:] = np.maximum(np.minimum(u_hi, self.u_max), u_prev - reach) - u_prev
+            np.minimum(np.maximum(u_lo, self._neg_u_max), np.add(u_prev, reach, out=t), out=t)
+            np.subtract(t, u_prev, out=self._l_u)
+            np.maximum(np.minimum(u_hi, self.u_max), np.subtract(u_prev, reach, out=t), out=t)
+            np.subtract(t, u_prev, out=self._u_u)
         return Px, g.reshape(-1), lo, hi
 
     # -- solve -----------------------------------------------------------------------------------
@@ -303,72 +369,69 @@ class MPC:
         """
         t0 = time.perf_counter()
         n, Nc = self.n, self.N_c
-        J = np.asarray(J, dtype=float)
+        # C order for J: the products in _build are written for it (a no-op for the node's J).
+        J = np.ascontiguousarray(J, dtype=float)
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         qd0 = np.asarray(qd0, dtype=float).reshape(-1)
         T_m = np.asarray(T_m, dtype=float).reshape(-1)
         X_d = np.asarray(X_d, dtype=float)
         u_prev = np.asarray(u_prev, dtype=float).reshape(-1)
-        expect = {"J": (J, (6, n)), "x0": (x0, (6,)), "qd0": (qd0, (n,)), "T_m": (T_m, (n,)),
-                  "X_d": (X_d, (self.N_p, 12)), "u_prev": (u_prev, (n,))}
-        for name, (arr, shape) in expect.items():
-            if arr.shape != shape:
-                raise ValueError(f"MPC.solve: {name} has shape {arr.shape}, expected {shape}")
-        if not np.all(np.isfinite(u_prev)):
-            self.rejected_inputs += 1
-            u_prev = self._last_u.copy()
+        if (J.shape != (6, n) or x0.shape != (6,) or qd0.shape != (n,) or T_m.shape != (n,)
+                or X_d.shape != (self.N_p, 12) or u_prev.shape != (n,)):
+            expect = {"J": (J, (6, n)), "x0": (x0, (6,)), "qd0": (qd0, (n,)), "T_m": (T_m, (n,)),
+                      "X_d": (X_d, (self.N_p, 12)), "u_prev": (u_prev, (n,))}
+            for name, (arr, shape) in expect.items():
+                if arr.shape != shape:
+                    raise ValueError(f"MPC.solve: {name} has shape {arr.shape}, expected {shape}")
+        # One sum for the common case (a NaN or inf anywhere makes it non-finite); the checks one by one if not.
+        total = _sum(u_prev) + _sum(J, None) + _sum(x0) + _sum(qd0) + _sum(T_m) + _sum(X_d, None)
+        if math.isfinite(total) and _min(T_m) > 0:
+            bad = ""
+        else:
+            if not _all_finite(u_prev):
+                self.rejected_inputs += 1
+                u_prev = self._last_u.copy()
+            bad = self._bad_input(J, x0, qd0, T_m, X_d)
         # A previous command outside ±u_max would make the rate bound and the velocity bound conflict.
-        u_prev = np.minimum(np.maximum(u_prev, -self.u_max), self.u_max)
-        bad = self._bad_input(J, x0, qd0, T_m, X_d)
+        u_prev = np.minimum(np.maximum(u_prev, self._neg_u_max), self.u_max)
         if bad:
             self.rejected_inputs += 1
             return self._fallback(u_prev, bad, t0)
-        u_pref = self._pref(u_pref)
-        if u_pref.shape != (n,) or not np.all(np.isfinite(u_pref)):
-            u_pref = np.zeros(n)
+        if u_pref is None:
+            u_pref = self._zeros
+        else:
+            u_pref = np.asarray(u_pref, dtype=float).reshape(-1)
+            if u_pref.shape != (n,) or not _all_finite(u_pref):
+                u_pref = self._zeros
         if u_bounds is not None:
             u_bounds = tuple(np.asarray(b, dtype=float).reshape(-1) for b in u_bounds)
-            if len(u_bounds) != 2 or any(b.shape != (n,) or not np.all(np.isfinite(b)) for b in u_bounds):
+            if (len(u_bounds) != 2 or u_bounds[0].shape != (n,) or u_bounds[1].shape != (n,)
+                    or not (_all_finite(u_bounds[0]) and _all_finite(u_bounds[1]))):
                 u_bounds = None
         Px, q, lo, hi = self._build(J, x0, qd0, T_m, X_d, u_prev, u_pref, u_bounds)
         try:
-            if self._solver is None:
-                solver = osqp.OSQP()
-                P_csc = sp.csc_matrix((Px, self._triu_rows, self._P_indptr), shape=(self._prob.nz, self._prob.nz))
-                solver.setup(P_csc, q, self._prob.A, lo, hi, **_osqp_settings(self.params))
-                self._solver = solver
-                # The compiled solver under the Python wrapper: OSQP.update/solve add ~30 us a period of
-                # bookkeeping we do not use (a derivative cache, an info namespace, clipping l/u to OSQP_INFTY,
-                # which our finite bounds never reach). Same object, same calls; the wrapper is osqp==1.1.3's.
-                self._ext = getattr(solver, "_solver", None)
-            elif self._ext is not None:
-                # OSQP warm-starts from its last iterate (warm_starting=True). Measured on the bench sequence:
-                # median 5 iterations, against 10 when starting from the plan shifted by one period.
-                self._ext.update_data_vec(q=q, l=lo, u=hi)
-                self._ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
-            else:
-                self._solver.update(Px=Px, q=q, l=lo, u=hi)
-            if self._ext is not None:
-                self._ext.solve()
-                info, z = self._ext.info, self._ext.solution.x
-            else:
-                res = self._solver.solve(raise_error=False)
-                info, z = res.info, res.x
+            info, z = self._osqp_solve(Px, q, lo, hi)
         except (osqp.OSQPException, ValueError, RuntimeError) as e:  # OSQP refused the data: answer safely
             return self._fallback(u_prev, f"solver error: {type(e).__name__} {e.args}", t0)
         self.solves += 1
         status = _ACCEPTED.get(info.status)
-        if status is None or z is None or not np.all(np.isfinite(z)):
+        if status is None or z is None or not _all_finite(z):
             return self._fallback(u_prev, f"solver: {info.status}", t0, info)
         du = z.reshape(Nc, n)
-        seq = np.minimum(np.maximum(u_prev + np.cumsum(du, axis=0), -self.u_max), self.u_max)
-        u_cmd = fallback_command(u_prev, seq[0], self.u_max, self.du_max)  # the last guard
-        clipped = bool(np.max(np.abs(u_cmd - seq[0])) > self.params.guard_tolerance)
+        seq = np.add.accumulate(du, axis=0)  # np.cumsum's loop
+        seq += u_prev
+        np.maximum(seq, self._neg_u_max, out=seq)
+        np.minimum(seq, self.u_max, out=seq)
+        # The last guard, fallback_command(u_prev, seq[0], u_max, du_max): its final clip into ±u_max cannot
+        # move anything here (seq[0] and u_prev are inside ±u_max), so only the rate clip is done.
+        u_cmd = np.minimum(np.maximum(seq[0], u_prev - self.du_max), u_prev + self.du_max)
+        clipped = bool(_max(np.abs(u_cmd - seq[0])) > self.params.guard_tolerance)
         self.guard_clips += clipped
         seq[0] = u_cmd
-        tol = 10.0 * self.params.eps_abs + 1e-9  # a bound counts as active within the solver's tolerance
-        active = int(np.count_nonzero(np.abs(du) > self.du_max - tol)
-                     + np.count_nonzero(np.abs(seq) > self.u_max - tol))
+        mag = self._mag
+        np.abs(du, out=mag[0])
+        np.abs(seq, out=mag[1])
+        active = int(np.count_nonzero(np.greater(mag, self._active_at, out=self._mag_active)))
         self._plan, self._plan_age = seq, 0
         self.consecutive_failures = 0
         self._last_u = u_cmd.copy()
@@ -376,6 +439,34 @@ class MPC:
         return MPCResult(u=u_cmd, status=status, iterations=int(info.iter), solve_time_s=info.run_time,
                          active_constraints=active, u_sequence=seq, total_time_s=time.perf_counter() - t0,
                          clipped=clipped)
+
+    def _osqp_solve(self, Px, q, lo, hi):
+        """OSQP set up on the first call, then updated in place (A never changes) and solved: (info, x).
+
+        The one place that uses OSQP's private compiled solver, ``OSQP._solver`` (the object osqp==1.1.3's wrapper
+        calls): the public update/solve add ~30 us a period of bookkeeping we do not use (a derivative cache, an
+        info namespace, clipping l/u to OSQP_INFTY, which our finite bounds never reach). Same object, same calls
+        (test_compiled_solver_calls_match_the_public_osqp_api); with another wrapper lacking it, the public API.
+        OSQP warm-starts from its last iterate (warm_starting=True). Measured on the bench sequence: median 5
+        iterations, against 10 when starting from the plan shifted by one period.
+        """
+        ext = self._ext
+        if self._solver is None:
+            solver = osqp.OSQP()
+            P_csc = sp.csc_matrix((Px, self._triu_rows, self._P_indptr), shape=(self._prob.nz, self._prob.nz))
+            solver.setup(P_csc, q, self._prob.A, lo, hi, **_osqp_settings(self.params))
+            self._solver = solver
+            self._ext = ext = getattr(solver, "_solver", None)
+        elif ext is not None:
+            ext.update_data_vec(q=q, l=lo, u=hi)
+            ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+        else:
+            self._solver.update(Px=Px, q=q, l=lo, u=hi)
+        if ext is not None:
+            ext.solve()
+            return ext.info, ext.solution.x
+        res = self._solver.solve(raise_error=False)
+        return res.info, res.x
 
     def reset(self) -> None:
         """Forget the plan and the warm start (e.g. after the arm was stopped by someone else)."""
@@ -445,7 +536,7 @@ class NaiveMPC:
         self.u_max, self.du_max = w["u_max"], w["du_max"]
         self.N_p, self.N_c, self.t_c = int(params.N_p), int(params.N_c), float(params.t_c)
 
-    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None):
+    def build_qp(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None, u_bounds=None):
         n, Np, Nc, tc = self.n, self.N_p, self.N_c, self.t_c
         a, b, c = zoh_coefficients(T_m, tc)
         Ad = np.block([[np.eye(n), np.diag(b)], [np.zeros((n, n)), np.diag(a)]])
@@ -492,13 +583,18 @@ class NaiveMPC:
         A = np.vstack([np.eye(n * Nc), L])
         lo = np.concatenate([-np.tile(self.du_max, Nc), -np.tile(self.u_max, Nc) - np.tile(u_prev, Nc)])
         hi = np.concatenate([np.tile(self.du_max, Nc), np.tile(self.u_max, Nc) - np.tile(u_prev, Nc)])
+        if u_bounds is not None:  # command bounds, relaxed to what Δu can reach by period c (as MPC does)
+            reach = np.repeat(np.arange(1, Nc + 1), n) * np.tile(self.du_max, Nc)
+            U_prev, U_max = np.tile(u_prev, Nc), np.tile(self.u_max, Nc)
+            lo[n * Nc:] = np.minimum(np.maximum(np.tile(u_bounds[0], Nc), -U_max), U_prev + reach) - U_prev
+            hi[n * Nc:] = np.maximum(np.minimum(np.tile(u_bounds[1], Nc), U_max), U_prev - reach) - U_prev
         return P, q, A, lo, hi
 
-    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None) -> MPCResult:
+    def solve(self, J, x0, qd0, T_m, X_d, u_prev, u_pref=None, u_bounds=None) -> MPCResult:
         t0 = time.perf_counter()
         u_prev = np.clip(np.asarray(u_prev, dtype=float), -self.u_max, self.u_max)
         P, q, A, lo, hi = self.build_qp(np.asarray(J, float), np.asarray(x0, float), np.asarray(qd0, float),
-                                        np.asarray(T_m, float), np.asarray(X_d, float), u_prev, u_pref)
+                                        np.asarray(T_m, float), np.asarray(X_d, float), u_prev, u_pref, u_bounds)
         solver = osqp.OSQP()
         solver.setup(sp.csc_matrix(np.triu(P)), q, sp.csc_matrix(A), lo, hi, **_osqp_settings(self.params))
         res = solver.solve(raise_error=False)

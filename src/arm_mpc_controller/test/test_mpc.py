@@ -5,7 +5,7 @@ import pytest
 
 from arm_mpc_controller.baselines import JacobianTransposeIK, pose_error
 from arm_mpc_controller.mpc import MPC, MPCParams, NaiveMPC
-from arm_mpc_controller.reference import so3_log
+from usv_arm_common.rotations import so3_log
 from usv_arm_common.lag import NOMINAL_T_M, LagJointPlant
 from usv_arm_common.model import Q_HOME, load_gen3_model
 
@@ -278,3 +278,56 @@ def test_compiled_solver_calls_match_the_public_osqp_api(model):
         assert np.array_equal(a.u_sequence, b.u_sequence)
         plant.step(a.u, T_C)
         u_prev = a.u
+
+
+@pytest.mark.parametrize("N_c", [10, 5])
+def test_fast_path_matches_the_reference_construction_in_closed_loop(model, N_c):
+    """MPC's in-place, cached hot path against NaiveMPC's loops on a closed-loop sequence with everything a
+    controller tick passes: a posture velocity, joint-limit bounds on some periods, and a T_m that stays put for
+    a while (the T_m-only part is reused) and then changes. The QP data must agree to rounding, a running instance
+    must build bit for bit what a fresh one builds (nothing stale survives a period), and both must solve to the
+    same plan within the solver's tolerance."""
+    prm = params(model, N_c=N_c, eps_abs=1e-9, eps_rel=1e-9, max_iter=20000)
+    fast, naive = MPC(7, prm), NaiveMPC(7, prm)
+    plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_NOM)
+    u_max = model.velocity_limits
+    rng = np.random.default_rng(5)
+    u_prev = np.zeros(7)
+    T_m = T_NOM
+    for k in range(40):
+        if k % 10 == 0:
+            T_m = T_NOM * rng.uniform(0.7, 1.4, 7)  # held for 10 periods, then a new one
+        p, R, J = model.fk_jacobian(plant.q)
+        x0 = np.r_[p, 0, 0, 0]
+        X_d = horizon(moving_reference, k * T_C, R, prm.N_p)
+        u_pref = 0.5 * (Q_HOME - plant.q)
+        bounds = None
+        if k % 3 == 1:
+            lo = rng.uniform(-1.0, 0.2, 7) * u_max
+            bounds = (lo, np.minimum(lo + rng.uniform(0.0, 1.0, 7) * u_max, u_max))
+        args = (J, x0, plant.qd, T_m, X_d, u_prev, u_pref, bounds)
+        P1, q1, l1, h1 = fast.build_qp(*args)
+        P2, q2, _, l2, h2 = naive.build_qp(*args)
+        assert np.allclose(P1, P2, rtol=1e-10, atol=1e-10 * np.abs(P2).max())
+        assert np.allclose(q1, q2, rtol=1e-10, atol=1e-10 * np.abs(q2).max())
+        assert np.allclose(l1, l2, rtol=0, atol=1e-12) and np.allclose(h1, h2, rtol=0, atol=1e-12)
+        for a, b in zip((P1, q1, l1, h1), MPC(7, prm).build_qp(*args)):
+            assert np.array_equal(a, b)
+        r1, r2 = fast.solve(*args), naive.solve(*args)
+        assert fast._ext is not None and r1.status == r2.status == "solved"
+        assert np.allclose(r1.u_sequence[1:], r2.u_sequence[1:], rtol=0, atol=1e-5)
+        assert np.allclose(r1.u, np.clip(r2.u, u_prev - fast.du_max, u_prev + fast.du_max), rtol=0, atol=1e-5)
+        plant.step(r1.u, T_C)
+        u_prev = r1.u
+
+
+def test_invalid_posture_and_bounds_are_ignored_as_before(model):
+    """A non-finite or mis-shaped u_pref counts as none, non-finite u_bounds as none: same plan, bit for bit."""
+    prm = params(model)
+    p, R, J = model.fk_jacobian(Q_HOME)
+    args = (J, np.r_[p, 0, 0, 0], np.zeros(7), T_NOM, horizon(moving_reference, 0.0, R, prm.N_p), np.zeros(7))
+    ref = MPC(7, prm).solve(*args)
+    for u_pref, bounds in ((np.full(7, np.nan), None), (np.zeros(3), None),
+                           (None, (np.full(7, -np.inf), np.zeros(7))), (None, (np.zeros(7),))):
+        res = MPC(7, prm).solve(*args, u_pref, bounds)
+        assert res.status == ref.status and np.array_equal(res.u_sequence, ref.u_sequence)
