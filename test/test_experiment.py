@@ -230,6 +230,12 @@ def test_realistic_runs_across_processes_are_deterministic_leave_nothing_behind_
     assert row["limits_profile"] == "urdf" and row["true_T_m_median_ms"] > 55.0
     # six processes (sensors, estimator and all) and a recorder, scheduled however the OS likes: the same numbers
     assert rows[0] == rows[1]
+    # ... and the same as the stored ones, to the last bit: a refactor or a speed-up must not move a lockstep
+    # result. A change that means to (a new model, new defaults) rewrites the file with this run's row, and says
+    # why in its commit.
+    golden = json.loads((Path(__file__).parent / "golden" / "realistic_inner_bay_mpc_2s.json").read_text())
+    moved = {k: (v, row.get(k)) for k, v in golden.items() if row.get(k) != v}
+    assert not moved, moved
     with open(row_path := Path(json.loads((tmp_path / "a" / "summary.json").read_text())[0]["recording"]),
               "rb") as f:
         topics = {c.topic for c in make_reader(f).get_summary().channels.values()}

@@ -9,7 +9,7 @@ from usv_arm_common.lag import LAG_FIT_GRID, NOMINAL_T_M, lag_fit
 from usv_arm_common.rotations import rpy_matrix
 from usv_arm_common.model import load_gen3_model
 
-# Joint table of /work/shared/reference/gen3_7dof_figures.md §2 (origin xyz, rpy), written out independently.
+# Joint table of ../shared/reference/gen3_7dof_figures.md §2 (origin xyz, rpy), written out independently.
 TABLE = [
     ((0, 0, 0.15643), (3.1416, 2.7629e-18, -4.9305e-36)),
     ((0, 0.005375, -0.12838), (1.5708, 2.1343e-17, -1.1102e-16)),
