@@ -425,9 +425,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
                 cpu0 = role_cpu(group)
             if cpu0 is not None and group.exited_unreaped():
                 cpu_end.update(role_cpu(group))  # a node that just ended: read its CPU before poll() reaps it
-            if in_process:
-                sim_done = any(getattr(n, "finished", False) for n in nodes)
-            else:
+            if not in_process:  # in-process, the sim's end is its duration (below)
                 for role, code in group.dead():
                     if role == "sim" and code == 0:
                         sim_done = True

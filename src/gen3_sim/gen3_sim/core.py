@@ -3,7 +3,7 @@
 The node (sim_node.SimNode) hands each message's numbers here; this checks and buffers them (the lockstep gate:
 lockstep.TickGate), integrates the physics (gen3_sim.dynamics) when a tick's inputs are in, and calls the node back
 for each output (``out``: joint_state, resend, ee_pose, true_time_constants, clock, sensor_sample, diagnostics,
-readers_ready, finished), in the order the graph relies on. Pure (no rclpy): the logger and the wall clock are
+readers_ready, duration_reached), in the order the graph relies on. Pure (no rclpy): the logger and the wall clock are
 passed in.
 """
 from __future__ import annotations
@@ -493,7 +493,7 @@ class SimCore:
         if d > 0 and self.t_ns >= round(d * 1e9):
             self.publish_diag()
             self.done = True
-            self.out.finished()
+            self.out.duration_reached()
 
     def _publish_js(self, control: bool):
         """The joint state at the physics state now, through the encoders (control: also on the control-rate

@@ -221,7 +221,7 @@ class SimNode(Node):
     def diagnostics(self, t_ns: int, level: int, message: str, values: dict):
         self.pub_diag.publish(nu.diagnostic_array(t_ns, self.get_name(), "gen3_sim", level, message, values))
 
-    def finished(self):
+    def duration_reached(self):
         """duration_s reached: as a process, exit once the readers have every sample."""
         if self._shutdown_when_done:
             self._wait_for_readers()
