@@ -139,9 +139,9 @@ def sim_config(overrides: dict | None = None) -> dict:
     import yaml
 
     from gen3_sim.params import PARAMS
+    from usv_arm_common.node_utils import defaults
 
-    defaults = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in PARAMS.items()}
-    return {**defaults, **yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"],
+    return {**defaults(PARAMS), **yaml.safe_load((CONFIG / "gen3_sim.yaml").read_text())["sim_node"]["ros__parameters"],
             **(overrides or {})}
 
 

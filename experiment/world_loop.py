@@ -34,15 +34,18 @@ def _yaml(name: str, node: str) -> dict:
     return yaml.safe_load((ROOT / "config" / name).read_text())[node]["ros__parameters"]
 
 
-def _defaults(table: dict) -> dict:
-    return {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in table.items()}
+def defaults(table: dict) -> dict:
+    """A node table's defaults (the workspace's packages are importable only once a caller set its path)."""
+    from usv_arm_common.node_utils import defaults as table_defaults
+
+    return table_defaults(table)
 
 
 def sim_values(world, seed: int = 1) -> dict:
     """sim_node's parameters in this world for the run of this seed (run_experiment.py's node_params)."""
     from gen3_sim.params import PARAMS
 
-    v = {**_defaults(PARAMS), **_yaml("gen3_sim.yaml", "sim_node"), **world.params("sim_node")}
+    v = {**defaults(PARAMS), **_yaml("gen3_sim.yaml", "sim_node"), **world.params("sim_node")}
     w = world.params("sim_node")
     v["noise_seed"] = int(w.get("noise_seed", 0)) + seed
     v["plant_seed"] = int(w.get("plant_seed", 0)) + seed
@@ -55,7 +58,7 @@ def controller_values(world, kind: str, node: str | None = None, **overrides) ->
     from arm_mpc_controller.params import node_for, spec_for
 
     node = node or node_for(kind)
-    v = {**_defaults(spec_for(node)), **_yaml("arm_mpc_controller.yaml", node), **world.params(node)}
+    v = {**defaults(spec_for(node)), **_yaml("arm_mpc_controller.yaml", node), **world.params(node)}
     v.update(controller=kind, **overrides)
     return v
 
@@ -66,7 +69,7 @@ def observer_params(world, **overrides):
 
     from uncertainty_observer.params import PARAMS, observer_params as from_values
 
-    v = {**_defaults(PARAMS), **_yaml("uncertainty_observer.yaml", "observer_node"), **world.params("observer_node")}
+    v = {**defaults(PARAMS), **_yaml("uncertainty_observer.yaml", "observer_node"), **world.params("observer_node")}
     return replace(from_values(v), **overrides)
 
 
@@ -138,7 +141,7 @@ def estimator_values(world) -> dict:
     """usv_state_estimator's parameters in this world (its table, config/usv_motion_player.yaml, the world)."""
     from usv_motion_player.estimator_params import PARAMS as EST
 
-    return {**_defaults(EST), **_yaml("usv_motion_player.yaml", "usv_state_estimator"),
+    return {**defaults(EST), **_yaml("usv_motion_player.yaml", "usv_state_estimator"),
             **world.params("usv_state_estimator")}
 
 

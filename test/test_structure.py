@@ -68,10 +68,8 @@ def test_package_xml_lists_what_the_code_imports(pkg):
     for f in _modules(pkg):
         for m in _imports(f):
             top = m.split(".")[0]
-            need = top if (top.endswith("_msgs") or top in PACKAGES or top in ("rclpy", "rosgraph_msgs",
-                                                                              "builtin_interfaces",
-                                                                              "rcl_interfaces")) \
-                else keys.get(top)
+            ros = top.endswith("_msgs") or top in PACKAGES or top in ("rclpy", "builtin_interfaces", "rcl_interfaces")
+            need = top if ros else keys.get(top)
             if need is None or need == pkg:
                 continue
             assert f"<exec_depend>{need}</exec_depend>" in xml, f"{f.relative_to(ROOT)} imports {m}: " \

@@ -50,6 +50,16 @@ class Param:
             return f"a value in [{self.range[0]}, {self.range[1]}]"
         return None
 
+    @property
+    def value(self):
+        """The default as a parameter value: a tuple default as the list ROS hands back."""
+        return list(self.default) if isinstance(self.default, tuple) else self.default
+
+
+def defaults(spec: dict[str, Param]) -> dict[str, Any]:
+    """Every parameter of a table at its default (as ``declare`` gives them with no file)."""
+    return {k: p.value for k, p in spec.items()}
+
 
 def positive(v) -> str | None:
     return None if _is_number(v) and v > 0 else "a number > 0"
@@ -186,7 +196,7 @@ def check_params_files(paths: Sequence[str], node_name: str, spec: dict[str, Par
     """Every file as `check_params_file`, then ``check_values`` (which raises ValueError naming a parameter
     '...') on the merged values (defaults, then the files in order), so that a rule between keys (N_c <= N_p)
     is also reported at start-up with the file that set the key."""
-    merged = {k: (list(p.default) if isinstance(p.default, tuple) else p.default) for k, p in spec.items()}
+    merged = defaults(spec)
     origin: dict[str, str] = {}
     for path in paths:
         values = check_params_file(path, node_name, spec)
@@ -224,7 +234,7 @@ def declare(node, spec: dict[str, Param]) -> dict[str, Any]:
 
     values = {}
     for name, p in spec.items():
-        default = list(p.default) if isinstance(p.default, tuple) else p.default
+        default = p.value
         try:
             node.declare_parameter(name, default, descriptor(p))
         except InvalidParameterValueException:
