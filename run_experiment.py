@@ -155,8 +155,8 @@ def sim_output_topics(overrides: dict | None = None) -> list[str]:
     """The sim's topics the recording must hold from tick 0 on (the sim's start gate waits for them), from
     config/gen3_sim.yaml and any parameter overrides of the sim."""
     cfg = sim_config(overrides)
-    keys = ("clock_topic", "joint_states_topic", "control_joint_states_topic", "ee_pose_topic",
-            "true_time_constants_topic")
+    keys = ("clock_topic", "joint_state_batch_topic" if cfg.get("joint_state_batch_topic") else "joint_states_topic",
+            "control_joint_states_topic", "ee_pose_topic", "true_time_constants_topic")
     return [cfg[k] for k in keys if cfg.get(k)] + [cfg[f"{k}_topic"] for k in ("imu", "gnss")
                                                     if cfg.get(f"{k}_enabled")]
 
@@ -225,6 +225,13 @@ def run_overrides(run: Run) -> dict:
         # it, as they would on the system clock of a robot's computer.
         controller["use_sim_time"] = observer["use_sim_time"] = True
         observer.setdefault("command_time", "arrival")  # it runs beside the drive: it sees commands when it does
+    sim_batch = {}
+    if run.mode == "lockstep":
+        # A period's joint states in one message for the observer and the recorder (the same samples; see
+        # usv_arm_common.joint_state_batch): the 1 kHz /joint_states was the graph's largest messaging cost.
+        from usv_arm_common.joint_state_batch import TOPIC
+
+        sim_batch["joint_state_batch_topic"] = observer["joint_state_batch_topic"] = TOPIC
     control_rate_topic = sim_control_joint_states_topic()
     if control_rate_topic:
         controller["joint_states_topic"] = control_rate_topic  # one joint state per tick
@@ -239,7 +246,7 @@ def run_overrides(run: Run) -> dict:
         "player_node": {"ros__parameters": player},
         "sim_node": {"ros__parameters": {**w.get("sim_node", {}), "mode": run.mode, "duration_s": run.duration_s,
                                          "command_interface": run.command_interface,
-                                         "base_motion_source": "topics",
+                                         "base_motion_source": "topics", **sim_batch,
                                          "start_gate_topic": START_GATE_TOPIC,
                                          # each realisation of a sea state its own sensor noise too
                                          "noise_seed": int(w.get("sim_node", {}).get("noise_seed", 0)) + run.seed,
@@ -377,7 +384,10 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         executor = make_executor_for(context)
         sim_ov = run_overrides(run)["sim_node"]["ros__parameters"]
         recorder = Recorder(bag_out, context=context, transient_local_topics=sim_evaluation_topics(sim_ov),
-                            exclude_topics=(sim_config(sim_ov)["joint_states_topic"],) if run.mode == "realtime" else ())
+                            # The 1 kHz joint states: in real time their delivery to one more reader costs CPU
+                            # the loop needs; in lockstep the batch holds the same samples.
+                            exclude_topics=(sim_config(sim_ov)["joint_states_topic"],)
+                            if run.mode == "realtime" or sim_ov.get("joint_state_batch_topic") else ())
         executor.add_node(recorder)
         gate = StartGate(context)
         executor.add_node(gate.node)

@@ -147,7 +147,10 @@ def recording_main(a) -> int:
     from usv_motion_player.bag_io import BagReader
     from uncertainty_observer.params import model_inertia
 
-    topics = ["/joint_states", "/arm/joint_velocity_command", "/gen3_sim/true_time_constants"]
+    from usv_arm_common.joint_state_batch import TOPIC as BATCH_TOPIC, batch_samples
+
+    # The 1 kHz joint states: /joint_states, or (lockstep runs) the sim's batches of them
+    topics = ["/joint_states", "/arm/joint_velocity_command", "/gen3_sim/true_time_constants", BATCH_TOPIC]
     samples, cmd = [], {}
     try:
         msgs = list(BagReader(a.recording).messages(topics))
@@ -155,6 +158,13 @@ def recording_main(a) -> int:
         print(f"observer_tm: cannot read recording {a.recording}: {e}", file=sys.stderr)
         return 2
     for topic, msg, _ in msgs:
+        if topic == BATCH_TOPIC:
+            idx = {n: i for i, n in enumerate(msg.joint_names)}
+            for ns, q, v, _tau in batch_samples(msg):
+                sec, nsec = divmod(ns, 1_000_000_000)  # as a JointState's stamp below, to the last bit
+                samples.append((sec + nsec * 1e-9, np.array([q[idx[j]] for j in JOINTS]),
+                                np.array([v[idx[j]] for j in JOINTS]), None))
+            continue
         idx = {n: i for i, n in enumerate(msg.name)}
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if topic == topics[1]:
@@ -166,7 +176,8 @@ def recording_main(a) -> int:
                             np.array([msg.velocity[idx[j]] for j in JOINTS]), None))
     js = sorted((s for s in samples if s[0] != "T"), key=lambda s: s[0])
     if not js or not cmd or len(js) == len(samples):
-        print(f"observer_tm: {a.recording} lacks /joint_states, commands or /gen3_sim/true_time_constants",
+        print(f"observer_tm: {a.recording} lacks joint states ({topics[0]} or {BATCH_TOPIC}), commands or "
+              "/gen3_sim/true_time_constants",
               file=sys.stderr)
         return 2
     merged = [s for s in samples if s[0] == "T"]

@@ -548,7 +548,10 @@ def scenario_lossy_joint_states(out: Path, domain: int, duration_s: float = 3.0,
     relay = make_relay("/sim/joint_states", "/joint_states", drop, 2 * t_c)
     g = Graph(out, domain, "mpc", duration_s=duration_s,
               overrides={"sim": {"joint_states_topic": "/sim/joint_states", "lockstep_resend_s": 0.05,
-                                 "lockstep_min_subscribers": 1, "control_joint_states_topic": ""},
+                                 "lockstep_min_subscribers": 1, "control_joint_states_topic": "",
+                                 "joint_state_batch_topic": ""},
+                         # the observer reads the lossy samples one by one, not the sim's batch
+                         "observer": {"joint_state_batch_topic": ""},
                          "controller": {"joint_states_topic": "/joint_states"}})
     try:
         g.start(extra_nodes=[relay])

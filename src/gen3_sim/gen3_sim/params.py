@@ -183,6 +183,10 @@ PARAMS: dict[str, nu.Param] = {
     "control_joint_states_topic": P("", "if set, the joint state of each control tick is also published here (a "
                                         "100 Hz stream for the controllers; realtime: every round(t_c / "
                                         "joint_state_period)-th published sample; '' = none)"),
+    "joint_state_batch_topic": P("", "lockstep only: if set, each control period's joint-state samples also go out "
+                                 "here as one trajectory_msgs/JointTrajectory (usv_arm_common.joint_state_batch), "
+                                 "for the observer and the recorder, and joint_states_topic gets its 1 kHz samples "
+                                 "only while someone subscribes to it (a real Gen3 has no such topic; '' = none)"),
     "ee_pose_topic": P("/arm/end_effector_pose", "true end-effector pose in world output"),
     "true_time_constants_topic": P("/gen3_sim/true_time_constants", "true T_m output (JointState, frame 'T_m')"),
     "diagnostics_topic": P("/diagnostics", "diagnostics output"),
@@ -198,3 +202,6 @@ def check_grid(p: dict) -> None:
         raise ValueError(f"control_period ({p['control_period']}) and joint_state_period ({p['joint_state_period']}) "
                          f"must be multiples of physics_dt ({p['physics_dt']}), and in lockstep control_period a "
                          "multiple of joint_state_period")
+    if p.get("joint_state_batch_topic") and p["mode"] != "lockstep":
+        raise ValueError("joint_state_batch_topic is for lockstep only (in real time the joint states come on their "
+                         "own clock, as a robot's do): set it to '' or mode to lockstep")

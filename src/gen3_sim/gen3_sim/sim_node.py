@@ -30,6 +30,7 @@ from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from usv_arm_common import node_utils as nu
+from usv_arm_common.joint_state_batch import BatchWriter
 from usv_arm_common.model import load_gen3_model
 
 from . import messages
@@ -68,6 +69,13 @@ class SimNode(Node):
         # nine between ticks (a cross-process delivery costs about as much CPU as a physics step here).
         self.pub_js_ctl = (self.create_publisher(JointState, p["control_joint_states_topic"], qos)
                            if p["control_joint_states_topic"] else None)
+        # Lockstep: a period's samples as one message too (usv_arm_common.joint_state_batch: one delivery instead
+        # of ten for the observer and the recorder); /joint_states then only while someone listens to it.
+        self.pub_batch = (self.create_publisher(JointTrajectory, p["joint_state_batch_topic"], qos)
+                          if p["joint_state_batch_topic"] else None)
+        self._batch = BatchWriter(self.names) if self.pub_batch is not None else None
+        self._js_listened = True  # /joint_states has a subscriber (with a batch: checked once per period)
+        self._last_batch = None
         self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], eval_qos)
         self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], eval_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, p["diagnostics_topic"], qos)
@@ -171,24 +179,39 @@ class SimNode(Node):
         """The start barrier's readers are matched: the joint-state topics' together, and the end-effector pose's
         (the evaluation's, a recorder's topic: with a start barrier at all, it must be matched too, or a recording
         would miss the first ticks); and the start gate, if any, opened."""
-        js_readers = self.pub_js.get_subscription_count() + (
-            self.pub_js_ctl.get_subscription_count() if self.pub_js_ctl is not None else 0)
+        js_readers = sum(pub.get_subscription_count() for pub in (self.pub_js, self.pub_js_ctl, self.pub_batch)
+                         if pub is not None)
         return (self._gate_open and js_readers >= self.p["lockstep_min_subscribers"]
                 and self.pub_ee.get_subscription_count() >= 1)
 
     def joint_state(self, stamp_ns: int, q, v, tau, control: bool):
         """A joint-state sample (control: also on the control-rate topic, if set)."""
         m = self._js_msg
-        messages.fill_joint_state(m, stamp_ns, q, v, tau)
-        self.pub_js.publish(m)
+        batch = self._batch
+        if batch is not None:
+            batch.add(stamp_ns, q, v, tau)
+            if control:  # the period's last sample: the batch goes out before the tick's control-rate state
+                self._last_batch = batch.take()
+                self.pub_batch.publish(self._last_batch)
+        if batch is None or self._js_listened:
+            messages.fill_joint_state(m, stamp_ns, q, v, tau)
+            self.pub_js.publish(m)
+        elif control:
+            messages.fill_joint_state(m, stamp_ns, q, v, tau)
         self._last_js = m  # the resend publishes the newest state: this object, as last filled
-        if control and self.pub_js_ctl is not None:
-            self.pub_js_ctl.publish(m)
+        if control:
+            if self.pub_js_ctl is not None:
+                self.pub_js_ctl.publish(m)
+            if batch is not None:
+                self._js_listened = self.pub_js.get_subscription_count() > 0
 
     def resend(self, t_ns: int):
         """The tick's last joint state and /clock again (a late joiner then answers)."""
+        if self._last_batch is not None:
+            self.pub_batch.publish(self._last_batch)
         if self._last_js is not None:
-            self.pub_js.publish(self._last_js)
+            if self._batch is None or self._js_listened:
+                self.pub_js.publish(self._last_js)
             if self.pub_js_ctl is not None:
                 self.pub_js_ctl.publish(self._last_js)
         self.pub_clock.publish(Clock(clock=nu.ns_to_stamp(t_ns)))
@@ -232,7 +255,7 @@ class SimNode(Node):
         lose samples to Fast DDS's shared-memory transport; they are repaired from the writer's history, which
         exists only while this process does. Blocks: only at the end of a run of the process (never in-process)."""
         timeout = Duration(seconds=self.p["final_ack_timeout_s"])
-        pubs = [self.pub_js, self.pub_js_ctl, self.pub_ee, self.pub_tm, self.pub_clock, self.pub_diag]
+        pubs = [self.pub_js, self.pub_js_ctl, self.pub_batch, self.pub_ee, self.pub_tm, self.pub_clock, self.pub_diag]
         unacked = [p.topic_name for p in pubs if p is not None and not p.wait_for_all_acked(timeout)]
         if unacked:
             self.get_logger().warning(f"exiting with unacknowledged samples on {', '.join(unacked)} after "

@@ -27,13 +27,13 @@ def ros():
 class Dummy:
     """A tiny controller: answers each control-tick joint state with a command stamped with it."""
 
-    def __init__(self, names, velocity=lambda k: [0.1] + [0.0] * 6, answer=True):
+    def __init__(self, names, velocity=lambda k: [0.1] + [0.0] * 6, answer=True, js_topic="/joint_states"):
         self.node = rclpy.create_node("dummy_ctl")
         self.pub = self.node.create_publisher(JointState, "/arm/joint_velocity_command", nu.reliable_qos())
         self.names, self.velocity, self.answer = names, velocity, answer
         self.js, self.clock, self.ee, self.tm = [], [], [], []
         self._answered = set()
-        self.node.create_subscription(JointState, "/joint_states", self._on_js, nu.reliable_qos())
+        self.node.create_subscription(JointState, js_topic, self._on_js, nu.reliable_qos())
         self.node.create_subscription(Clock, "/clock", lambda m: self.clock.append(nu.stamp_to_ns(m.clock)), nu.reliable_qos())
         self.node.create_subscription(PoseStamped, "/arm/end_effector_pose", lambda m: self.ee.append(nu.stamp_to_ns(m.header.stamp)), nu.reliable_qos())
         self.node.create_subscription(JointState, "/gen3_sim/true_time_constants", lambda m: self.tm.append(m), nu.reliable_qos())
@@ -105,6 +105,51 @@ def test_control_rate_topic_carries_the_tick_joint_states_only():
     # the full-rate stream still holds every physics step, in stamp order
     first_seen = list(dict.fromkeys(s for s, _, _ in dummy.js))  # a resend repeats a stamp already seen
     assert first_seen == sorted(first_seen) and len(first_seen) == 201
+
+
+@pytest.mark.parametrize("full_rate_listened", [True, False])
+def test_the_lockstep_batch_holds_each_periods_joint_states(full_rate_listened):
+    """joint_state_batch_topic: each period's samples (t_k, t_k+1] in one JointTrajectory (tick 0: the sample at 0),
+    the very numbers of /joint_states; /joint_states is published only while someone listens."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from usv_arm_common.joint_state_batch import batch_samples
+
+    sim = SimNode({"base_motion_source": "builtin", "duration_s": 0.2,
+                   "control_joint_states_topic": "/joint_states/control_rate",
+                   "joint_state_batch_topic": "/test/batch"})
+    dummy = Dummy(sim.names, js_topic="/joint_states/control_rate")
+    batches, full = [], []
+    dummy.node.create_subscription(JointTrajectory, "/test/batch", batches.append, nu.reliable_qos())
+    if full_rate_listened:
+        dummy.node.create_subscription(JointState, "/joint_states",
+                                       lambda m: full.append((nu.stamp_to_ns(m.header.stamp), tuple(m.position),
+                                                              tuple(m.velocity), tuple(m.effort))),
+                                       nu.reliable_qos())
+    try:
+        assert spin([sim, dummy.node], lambda: sim.done and batches
+                    and batch_samples(batches[-1])[-1][0] >= 200_000_000
+                    and (not full_rate_listened or (full and full[-1][0] >= 200_000_000)))
+    finally:
+        sim.destroy_node()
+        dummy.node.destroy_node()
+    got = {}
+    for b in batches:
+        t0 = nu.stamp_to_ns(b.header.stamp)
+        samples = batch_samples(b)
+        assert list(b.joint_names) == sim.names and (t0 == 0 or t0 % TC == 1_000_000)
+        assert [s for s, *_ in samples] == ([0] if t0 == 0 else [t0 + i * 1_000_000 for i in range(10)])
+        for s, q, v, tau in samples:
+            got[s] = (tuple(q), tuple(v), tuple(tau))
+    assert sorted(got) == list(range(0, 200_000_001, 1_000_000))
+    ticks = {s: (p, v) for s, p, v in dummy.js}  # the control-rate topic
+    assert all(got[s][:2] == pv for s, pv in ticks.items())
+    if full_rate_listened:
+        assert {s: (p, v, e) for s, p, v, e in full} == {s: got[s] for s in {s for s, *_ in full}}
+        seen = sorted({s for s, *_ in full})  # from its match on (checked once a period), every sample
+        assert seen == list(range(seen[0], 200_000_001, 1_000_000)) and len(seen) >= 150
+    else:
+        assert not full
 
 
 def test_start_gate_holds_tick_0_until_its_message():

@@ -346,3 +346,85 @@ def test_the_parameter_table_imports_without_rclpy():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert r.returncode == 0, r.stderr
+
+
+def test_a_lockstep_batch_gives_the_estimates_of_its_samples_one_by_one():
+    """The lockstep sim's batch (usv_arm_common.joint_state_batch, a period's samples in one message) and the same
+    samples as single JointStates give the same T_m messages, bit for bit; a re-sent batch is one duplicate (its
+    tick's T_m goes out again), and a point with too few velocities is rejected alone."""
+    import numpy as np
+    from trajectory_msgs.msg import JointTrajectory
+
+    from usv_arm_common.joint_state_batch import BatchWriter
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    single = ObserverNode(context=ctx, parameter_overrides=[Parameter("output_topic", value="/tm_single")])
+    batched = ObserverNode(context=ctx, parameter_overrides=[Parameter("output_topic", value="/tm_batch"),
+                                                             Parameter("joint_state_batch_topic", value="/batch")])
+    peer = rclpy.create_node("observer_batch_peer", context=ctx)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    for n in (single, batched, peer):
+        ex.add_node(n)
+    try:
+        got = {"single": [], "batch": []}
+        peer.create_subscription(JointState, "/tm_single", got["single"].append, reliable_qos())
+        peer.create_subscription(JointState, "/tm_batch", got["batch"].append, reliable_qos())
+        pub_js = peer.create_publisher(JointState, "/joint_states", reliable_qos())
+        pub_batch = peer.create_publisher(JointTrajectory, "/batch", reliable_qos())
+        pub_cmd = peer.create_publisher(JointState, "/arm/joint_velocity_command", reliable_qos())
+
+        def spin_until(cond, timeout=5.0):
+            end = time.monotonic() + timeout
+            while time.monotonic() < end and not cond():
+                ex.spin_once(timeout_sec=0.001)
+            return cond()
+
+        assert spin_until(lambda: pub_js.get_subscription_count() and pub_batch.get_subscription_count()
+                          and pub_cmd.get_subscription_count() == 2 and single.pub.get_subscription_count()
+                          and batched.pub.get_subscription_count(), 10.0)
+        commands, samples = lag_data(1000, seconds=1.5, seed=3)
+        tc = 10 * MS
+        periods: dict = {}
+        for ns, q, v in samples:  # a period (t_k, t_k + t_c] per batch, stamped t_k
+            periods.setdefault((ns - 1) // tc, []).append((ns, q, v))
+        tau = np.zeros(7)
+        n_single = n_batch = 0
+        for k, (c_ns, u) in enumerate(commands):
+            pub_cmd.publish(_js(c_ns, [0.0] * 7, u))
+            assert spin_until(lambda: single.count["commands"] == k + 1 and batched.count["commands"] == k + 1)
+            w = BatchWriter(JOINTS)
+            for ns, q, v in periods.get(k, []):
+                pub_js.publish(_js(ns, q, v))
+                w.add(ns, np.asarray(q, float), np.asarray(v, float), tau)
+            n_single += len(periods.get(k, []))
+            m = w.take()
+            if m is not None:
+                n_batch += len(m.points)
+                pub_batch.publish(m)
+            assert spin_until(lambda: single.count["joint_states"] == n_single
+                              and batched.count["joint_states"] == n_batch)
+        assert spin_until(lambda: len(got["batch"]) == len(got["single"]) >= 140)
+        for a, b in zip(got["single"], got["batch"]):
+            assert a.header.stamp == b.header.stamp
+            assert (list(a.position), list(a.velocity), list(a.effort)) == \
+                (list(b.position), list(b.velocity), list(b.effort))
+        assert not np.all(np.array(got["batch"][-1].position) == 0.05)  # it estimated something
+        # the last batch again: one duplicate, nothing counted as going backwards
+        pub_batch.publish(m)
+        assert spin_until(lambda: batched.count["duplicates"] == 1)
+        assert batched.count["time_backwards"] == 0 and batched.count["joint_states"] == n_batch
+        # a point with six velocities: rejected, the others taken
+        last = stamp_to_ns(m.header.stamp) + (m.points[-1].time_from_start.nanosec)
+        w = BatchWriter(JOINTS)
+        w.add(last + MS, np.zeros(7), np.zeros(7), tau)
+        w.add(last + 2 * MS, np.zeros(7), np.zeros(7), tau)
+        bad = w.take()
+        bad.points[0].velocities = [0.0] * 6
+        pub_batch.publish(bad)
+        assert spin_until(lambda: batched.count["rejected_names"] == 1 and batched.count["joint_states"] == n_batch + 1)
+    finally:
+        ex.shutdown()
+        for n in (single, batched, peer):
+            n.destroy_node()
+        rclpy.shutdown(context=ctx)

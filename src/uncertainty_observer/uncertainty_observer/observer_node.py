@@ -1,7 +1,8 @@
 """ROS wrapper of the T_m observer: /joint_states + /arm/joint_velocity_command -> /uncertainty_observer/time_constants.
 
 Only ROS here (parameters, topics, buffering, when to publish); the estimation is observer.py, the parameter table
-params.py.
+params.py. With ``joint_state_batch_topic`` (the lockstep sim's batch, usv_arm_common.joint_state_batch) a
+period's samples come in one message, and each is taken exactly as if it had come alone.
 Pairing (both modes): joint states are processed in stamp order, each after every command stamped before it has
 been handed to the estimator, which holds the latest one (zero-order hold; the command's own transport delay is
 the estimator's command_delay_s). A command stamped exactly at a sample was computed from it, so it cannot
@@ -32,8 +33,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from uncertainty_observer.observer import TimeConstantObserver
+from usv_arm_common.joint_state_batch import batch_samples
 from uncertainty_observer.params import NODE_NAME, PARAMS, check_values, model_inertia, observer_params
 from usv_arm_common.node_utils import (OK, WARN, ParameterError, declare, diagnostic_array, ns_to_stamp, reliable_qos,
                                        run_node, stamp_to_ns)
@@ -79,7 +82,10 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(JointState, c["output_topic"], qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
         in_qos = reliable_qos(LOCKSTEP_QUEUE_DEPTH) if c["mode"] == "lockstep" else qos
-        self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, in_qos)
+        if c["joint_state_batch_topic"]:  # the lockstep sim's batch: the same samples, one message per period
+            self.create_subscription(JointTrajectory, c["joint_state_batch_topic"], self._on_batch, in_qos)
+        else:
+            self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, in_qos)
         self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, in_qos)
         if not self.lockstep:
             self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
@@ -104,12 +110,11 @@ class ObserverNode(Node):
             self._warned.add(key)
             self.get_logger().warning(text + " (further ones are only counted in /diagnostics)")
 
-    def _extract(self, msg, what):
-        """7 velocities in our joint order, or None (bad message: counted, warned)."""
-        names = list(msg.name)
+    def _order(self, names, n_velocity, what):
+        """{name: index} of a message's names if they are our joints one to one and velocity has their length,
+        else None (counted, warned)."""
         idx = {n: i for i, n in enumerate(names)}
-        if len(idx) != len(names) or any(j not in idx for j in self.joints) \
-                or len(msg.velocity) != len(names):
+        if len(idx) != len(names) or any(j not in idx for j in self.joints) or n_velocity != len(names):
             self.count["rejected_names"] += 1
             self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
                        "(or velocity has another length); message ignored")
@@ -119,17 +124,30 @@ class ObserverNode(Node):
             self._warn("extra_" + what, f"{what}: unknown joint names "
                        f"{sorted(set(names) - set(self.joints))}; message ignored")
             return None
-        v = np.array([msg.velocity[idx[j]] for j in self.joints], dtype=float)
+        return idx
+
+    def _extract(self, msg, what):
+        """7 velocities in our joint order (joint states: with the positions, or None), or None (bad message:
+        counted, warned)."""
+        idx = self._order(list(msg.name), len(msg.velocity), what)
+        if idx is None:
+            return None
+        return self._values(idx, msg.velocity, msg.position if what == "joint_states" else None, what)
+
+    def _values(self, idx, velocity, position, what):
+        """velocity (and position, if not None: then (v, q)) of a message whose names gave ``idx``, in our joint
+        order; None if a velocity is not finite."""
+        v = np.array([velocity[idx[j]] for j in self.joints], dtype=float)
         if not np.all(np.isfinite(v)):
             self.count["rejected_nan"] += 1
             self._warn("nan_" + what, f"{what}: NaN/inf velocity; message ignored")
             return None
-        if what != "joint_states":
+        if position is None:
             return v
         # Positions only feed M(q) of the tick fit: a switch without them (or NaN) is not fitted.
         q = None
-        if len(msg.position) == len(names):
-            q = np.array([msg.position[idx[j]] for j in self.joints], dtype=float)
+        if len(position) == len(idx):
+            q = np.array([position[idx[j]] for j in self.joints], dtype=float)
             if not np.all(np.isfinite(q)):
                 q = None
         if q is None and self.obs.inertia is not None:
@@ -168,36 +186,59 @@ class ObserverNode(Node):
     def _on_joint_state(self, msg):
         try:
             vq = self._extract(msg, "joint_states")
-            if vq is None:
-                return
-            ns = stamp_to_ns(msg.header.stamp)
-            if self.last_js_ns is not None and ns <= self.last_js_ns:
-                if ns == self.last_js_ns:
-                    self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
-                    if self.last_msg is not None and stamp_to_ns(self.last_msg.header.stamp) == ns:
-                        # The sim re-sends a tick when someone has not answered; a controller that
-                        # joined late may lack this tick's T_m, so it is re-sent too.
-                        self.pub.publish(self.last_msg)
-                    return
-                if self.last_js_ns - ns > self.reset_ns:
-                    self.count["clock_resets"] += 1
-                    self.get_logger().warning(
-                        f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
-                        "observer restarts from nominal T_m")
-                    self.obs.reset_estimate()
-                    self._reset_state()  # also the next tick to publish
-                else:
-                    self.count["time_backwards"] += 1
-                    self._warn("back", "joint_states stamp went backwards; sample dropped")
-                    return
-            self.count["joint_states"] += 1
-            self.last_js_ns = ns
-            self.buffer.append((ns, vq))
-            if len(self.buffer) > self.cfg["max_buffer"] * (LOCKSTEP_BUFFER_FACTOR if self.lockstep else 1):
-                self.count["buffer_overflows"] += 1
-            self._drain()
+            if vq is not None:
+                self._on_sample(stamp_to_ns(msg.header.stamp), vq)
         except Exception as e:
             self._warn("js_exc", f"joint_states callback failed: {e}")
+
+    def _on_batch(self, msg):
+        """A period's samples (usv_arm_common.joint_state_batch), each as if it had come alone; a re-sent batch
+        (its last stamp the newest one taken) only as its last sample: the re-sent tick."""
+        try:
+            names = list(msg.joint_names)
+            idx = self._order(names, len(names), "joint_states")
+            if idx is None:
+                return
+            samples = batch_samples(msg)
+            if samples and samples[-1][0] == self.last_js_ns:
+                samples = samples[-1:]
+            for ns, q, v, _tau in samples:
+                if len(v) != len(idx):
+                    self._order([], -1, "joint_states")  # counted and warned as a length mismatch
+                    continue
+                vq = self._values(idx, v, q, "joint_states")
+                if vq is not None:
+                    self._on_sample(ns, vq)
+        except Exception as e:
+            self._warn("js_exc", f"joint_states callback failed: {e}")
+
+    def _on_sample(self, ns, vq):
+        """One joint-state sample (stamp, (velocities, positions)) in our joint order."""
+        if self.last_js_ns is not None and ns <= self.last_js_ns:
+            if ns == self.last_js_ns:
+                self.count["duplicates"] += 1  # lockstep re-sends: expected, silent
+                if self.last_msg is not None and stamp_to_ns(self.last_msg.header.stamp) == ns:
+                    # The sim re-sends a tick when someone has not answered; a controller that
+                    # joined late may lack this tick's T_m, so it is re-sent too.
+                    self.pub.publish(self.last_msg)
+                return
+            if self.last_js_ns - ns > self.reset_ns:
+                self.count["clock_resets"] += 1
+                self.get_logger().warning(
+                    f"joint_states stamp jumped back {(self.last_js_ns - ns) / 1e9:.3f} s: clock reset, "
+                    "observer restarts from nominal T_m")
+                self.obs.reset_estimate()
+                self._reset_state()  # also the next tick to publish
+            else:
+                self.count["time_backwards"] += 1
+                self._warn("back", "joint_states stamp went backwards; sample dropped")
+                return
+        self.count["joint_states"] += 1
+        self.last_js_ns = ns
+        self.buffer.append((ns, vq))
+        if len(self.buffer) > self.cfg["max_buffer"] * (LOCKSTEP_BUFFER_FACTOR if self.lockstep else 1):
+            self.count["buffer_overflows"] += 1
+        self._drain()
 
     # -- processing --------------------------------------------------------------------------
     def _drain(self, now_ns=None):

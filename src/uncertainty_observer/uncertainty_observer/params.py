@@ -65,6 +65,11 @@ def observer_params(values: dict) -> ObserverParams:
 PARAMS = {
     "joint_names": Param(JOINTS, "joints to observe, matched by name in every message"),
     "joint_states_topic": Param("/joint_states", "measured joint states (sensor_msgs/JointState)"),
+    "joint_state_batch_topic": Param("", "lockstep simulation only: read a control period's joint states as one "
+                                     "trajectory_msgs/JointTrajectory from this topic (gen3_sim's "
+                                     "joint_state_batch_topic; usv_arm_common.joint_state_batch) instead of "
+                                     "joint_states_topic: the same samples, one delivery per period ('' = "
+                                     "joint_states_topic; a real robot has no batch)"),
     "command_topic": Param("/arm/joint_velocity_command", "velocity commands q̇_d (JointState name + velocity)"),
     "output_topic": Param("/uncertainty_observer/time_constants",
                           "estimate: JointState, frame_id T_m, position = T_m, velocity = its std, effort = κ1"),
@@ -134,3 +139,6 @@ def check_values(values: dict) -> None:
     if values["command_time"] == "arrival" and values["mode"] == "lockstep":
         raise ValueError("parameter 'command_time' is 'arrival'; it needs mode 'realtime' (lockstep pairs by stamp, "
                          "deterministically)")
+    if values.get("joint_state_batch_topic") and values["mode"] != "lockstep":
+        raise ValueError("parameter 'joint_state_batch_topic' is set; it needs mode 'lockstep' (the simulator "
+                         "batches a period's samples only there): set it to '' in real time")

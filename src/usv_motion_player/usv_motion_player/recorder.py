@@ -11,6 +11,7 @@ from pathlib import Path
 
 from rclpy.node import Node
 
+from usv_arm_common import joint_state_batch as batch
 from usv_arm_common.node_utils import reliable_qos, stamp_to_ns
 
 from .bag_io import BagWriter, message_class
@@ -27,6 +28,7 @@ KNOWN_TOPICS = {
     "/usv/gnss": "sensor_msgs/msg/NavSatFix",
     "/joint_states": "sensor_msgs/msg/JointState",
     "/joint_states/control_rate": "sensor_msgs/msg/JointState",
+    batch.TOPIC: batch.MESSAGE_TYPE,
     "/arm/joint_velocity_command": "sensor_msgs/msg/JointState",
     "/uncertainty_observer/time_constants": "sensor_msgs/msg/JointState",
     "/gen3_sim/true_time_constants": "sensor_msgs/msg/JointState",
