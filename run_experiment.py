@@ -397,7 +397,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             nodes += sim_nodes
             for n in sim_nodes:
                 executor.add_node(n)
-            fault = start_sim_gated(executor, recorder, group, gate, lambda: None)
+            fault = start_sim_gated(executor, recorder, group, gate, lambda: None,
+                                    [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
         else:
             env = workspace_env(run.domain_id)
             # Everyone but the clock master first; the sim (which starts the run) once the recorder hears them
@@ -561,13 +562,14 @@ class StartGate:
         self._pub.publish(self._msg)
 
 
-def start_sim_gated(executor, recorder, group: "ProcessGroup", gate: StartGate, start_sim, topics=None,
+def start_sim_gated(executor, recorder, group: "ProcessGroup", gate: StartGate, start_sim, topics,
                     timeout_s: float | None = None) -> str | None:
-    """Start the sim (start_sim()), wait until the recorder's subscriptions are matched to its publishers, then
+    """Start the sim (start_sim()), wait until the recorder's subscriptions are matched to its publishers on
+    ``topics`` (the run's sim_output_topics, less what the recorder leaves out), then
     open its start gate: the sim's own barrier sees only its writers' side of a match, and what a writer sends
     before the reader's side matched too is lost to a volatile reader (README, Robustness). A fault text, or None."""
     start_sim()
-    fault = wait_for_publishers(executor, recorder, group, topics or sim_output_topics(),
+    fault = wait_for_publishers(executor, recorder, group, topics,
                                 STARTUP_TIMEOUT_S if timeout_s is None else timeout_s)
     if fault is None:
         gate.open()

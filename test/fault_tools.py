@@ -36,6 +36,7 @@ import run_experiment as rexp  # noqa: E402  (the one place that knows the insta
 
 rexp.use_workspace_in_this_process()
 
+from usv_arm_common.joint_state_batch import TOPIC as BATCH_TOPIC, batch_samples  # noqa: E402
 from usv_arm_common.model import VELOCITY_LIMITS as U_MAX  # noqa: E402  (the controller's default u_max)
 # rad/s: every joint slower than this = at rest. Not 0: on a rolling deck the velocity servo (PI, T_i = 1 s) trims
 # the deck-induced torque slowly, leaving a few 0.01 rad/s of residual joint motion (5 % of the lowest limit).
@@ -108,8 +109,11 @@ class Graph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=self.domain)
         self.executor = rexp.make_executor_for(self.context)
+        # As run_experiment.py records: the 1 kHz joint states as the sim's batches when it sends them.
         self.recorder = Recorder(self.out / "recording", context=self.context,
-                                 transient_local_topics=rexp.sim_evaluation_topics(self.sim_overrides))
+                                 transient_local_topics=rexp.sim_evaluation_topics(self.sim_overrides),
+                                 exclude_topics=(rexp.sim_config(self.sim_overrides)["joint_states_topic"],)
+                                 if self.sim_overrides.get("joint_state_batch_topic") else ())
         self.executor.add_node(self.recorder)
         self.gate = rexp.StartGate(self.context)
         self.executor.add_node(self.gate.node)
@@ -260,7 +264,7 @@ def _ns(stamp) -> int:
 class Recording:
     """The messages of one run's mcap that the fault checks need, decoded once."""
 
-    FLOAT_TOPICS = ("/joint_states", "/arm/joint_velocity_command", "/uncertainty_observer/time_constants",
+    FLOAT_TOPICS = ("/joint_states", BATCH_TOPIC, "/arm/joint_velocity_command", "/uncertainty_observer/time_constants",
                     "/arm/end_effector_pose", "/arm/reference_pose", "/usv/pose", "/usv/twist", "/usv/accel")
 
     def __init__(self, path):
@@ -276,13 +280,27 @@ class Recording:
             self.log_ns.setdefault(topic, []).append(t)
 
     def joint(self, topic: str, field: str):
-        """(t [s], (N, 7)) of a JointState topic's field, by joint name, in arrival order."""
+        """(t [s], (N, 7)) of a JointState topic's field, by joint name, in arrival order. /joint_states: from the
+        sim's batches if the recording holds those instead."""
+        if topic == "/joint_states" and topic not in self.msgs and BATCH_TOPIC in self.msgs:
+            return self._batched(field)
         ts, rows = [], []
         for m in self.msgs.get(topic, []):
             idx = {n: i for i, n in enumerate(m.name)}
             vals = getattr(m, field)
             ts.append(_ns(m.header.stamp) / 1e9)
             rows.append([vals[idx[n]] if n in idx and idx[n] < len(vals) else math.nan for n in NAMES])
+        return np.array(ts), np.array(rows, dtype=float).reshape(-1, 7)
+
+    def _batched(self, field: str):
+        ts, rows = [], []
+        k = {"position": 1, "velocity": 2, "effort": 3}[field]
+        for m in self.msgs[BATCH_TOPIC]:
+            idx = {n: i for i, n in enumerate(m.joint_names)}
+            for sample in batch_samples(m):
+                vals = sample[k]
+                ts.append(sample[0] / 1e9)
+                rows.append([vals[idx[n]] if n in idx and idx[n] < len(vals) else math.nan for n in NAMES])
         return np.array(ts), np.array(rows, dtype=float).reshape(-1, 7)
 
     def commands(self):
@@ -305,6 +323,8 @@ class Recording:
             for m in self.msgs.get(topic, []):
                 if topic.startswith("/usv/") or topic.startswith("/arm/e") or topic.startswith("/arm/r"):
                     vals = _floats(m)
+                elif topic == BATCH_TOPIC:
+                    vals = [x for _ns_, q, v, e in batch_samples(m) for x in (*q, *v, *e)]
                 else:
                     vals = list(m.position) + list(m.velocity) + list(m.effort)
                 bad += not all(math.isfinite(x) for x in vals)

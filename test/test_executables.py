@@ -63,12 +63,48 @@ def _signal_after(args, env, delay, sig, timeout, must_be_running=False):
     return proc.returncode, out.decode(errors="replace")
 
 
-@pytest.mark.parametrize("pkg,exe", EXECUTABLES)
-def test_node_starts_and_stops_on_sigint(pkg, exe, env, tmp_path):
-    """The node comes up (logs no error for 2 s with its default parameters) and exits 0 on Ctrl-C."""
-    code, text = _signal_after(_node_args(pkg, exe), env, 2.5, signal.SIGINT, 10, must_be_running=True)
-    assert code == 0, f"{exe} exit {code}: {text[-600:]}"
-    assert "Traceback" not in text, text[-1200:]
+def _logger(exe):
+    return exe  # each executable's node is named as the executable
+
+
+def test_every_node_starts_and_stops_on_sigint(env):
+    """Each node comes up (runs with its default parameters, logging no error) and exits 0 on Ctrl-C. All at
+    once: the waits overlap. A node is up once run_node says it spins ("built; spinning", at debug level, which is
+    asked for here for the node's own logger)."""
+    import select
+
+    procs = {}
+    try:
+        for pkg, exe in EXECUTABLES:
+            args = _node_args(pkg, exe) + ["--log-level", f"{_logger(exe)}:=debug"]
+            procs[exe] = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        out = {exe: b"" for exe in procs}
+        up = set()
+        deadline = time.monotonic() + 60
+        while len(up) < len(procs) and time.monotonic() < deadline:
+            streams = {p.stdout: exe for exe, p in procs.items() if exe not in up}
+            ready, _, _ = select.select(list(streams), [], [], 0.2)
+            for st in ready:
+                exe = streams[st]
+                chunk = os.read(st.fileno(), 65536)
+                out[exe] += chunk
+                if b"spinning" in out[exe] or not chunk:
+                    up.add(exe)
+        for exe, p in procs.items():
+            assert exe in up and p.poll() is None, f"{exe} not up or exited early: {out[exe][-600:]!r}"
+        time.sleep(0.5)  # up and running for a while
+        for p in procs.values():
+            p.send_signal(signal.SIGINT)
+        for exe, p in procs.items():
+            rest, _ = p.communicate(timeout=20)
+            text = (out[exe] + rest).decode(errors="replace")
+            assert p.returncode == 0, f"{exe} exit {p.returncode}: {text[-600:]}"
+            assert "Traceback" not in text, text[-1200:]
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
 
 
 @pytest.mark.parametrize("pkg,exe", TOOLS)

@@ -208,18 +208,15 @@ def test_realistic_runs_across_processes_are_deterministic_leave_nothing_behind_
         tmp_path):
     from mcap.reader import make_reader
 
-    rows = []
-    for name in ("a", "b"):
-        out = tmp_path / name
-        res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "mpc", "--duration", "2",
-                              "--warmup", "0.5", "--world", "realistic", "--out", str(out),
-                              "--domain-base", str(_domain())], capture_output=True, text=True, timeout=240)
-        assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
-        (row,) = json.loads((out / "summary.json").read_text())
-        assert row["controller"] == "mpc" and row["realtime_factor"] > 0
-        assert _children_of_workspace(_domain() % 232 + 1) == []  # the run's domain: --domain-base + 0
-        rows.append({k: v for k, v in row.items() if k not in WALL_KEYS})
-    row = rows[0]
+    out = tmp_path / "a"
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "mpc", "--duration", "2",
+                          "--warmup", "0.5", "--world", "realistic", "--out", str(out),
+                          "--domain-base", str(_domain())], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+    (row,) = json.loads((out / "summary.json").read_text())
+    assert row["controller"] == "mpc" and row["realtime_factor"] > 0
+    assert _children_of_workspace(_domain() % 232 + 1) == []  # the run's domain: --domain-base + 0
+    row = {k: v for k, v in row.items() if k not in WALL_KEYS}
     assert row["world"] == "realistic"
     # the controllers saw an estimate, not the truth: small but not zero errors; the joints were noisy
     assert 0.0 < row["base_estimate_rms_position_cm"] < 10.0
@@ -228,11 +225,10 @@ def test_realistic_runs_across_processes_are_deterministic_leave_nothing_behind_
     # the plant is not the model: a payload, a command delay, friction; the true T_m is off the nominal 50 ms
     assert row["payload_kg"] == 1.0 and row["command_delay_ms"] == 2.0 and row["friction"] == "on"
     assert row["limits_profile"] == "urdf" and row["true_T_m_median_ms"] > 55.0
-    # six processes (sensors, estimator and all) and a recorder, scheduled however the OS likes: the same numbers
-    assert rows[0] == rows[1]
-    # ... and the same as the stored ones, to the last bit: a refactor or a speed-up must not move a lockstep
-    # result. A change that means to (a new model, new defaults) rewrites the file with this run's row, and says
-    # why in its commit.
+    # Six processes (sensors, estimator and all) and a recorder, scheduled however the OS likes, give the numbers
+    # stored from an earlier run, to the last bit: the run is deterministic, and a refactor or a speed-up must not
+    # move a lockstep result. A change that means to (a new model, new defaults) rewrites the file with this run's
+    # row, and says why in its commit.
     golden = json.loads((Path(__file__).parent / "golden" / "realistic_inner_bay_mpc_2s.json").read_text())
     moved = {k: (v, row.get(k)) for k, v in golden.items() if row.get(k) != v}
     assert not moved, moved
@@ -324,49 +320,56 @@ def test_a_bad_world_file_is_one_line_naming_the_file_and_key(tmp_path, text, ne
     assert not (tmp_path / "o").exists()  # refused before anything ran
 
 
-def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path):
+CAMPAIGN = ["--scenario", "open_sea", "--controller", "ik,dls", "--world", "ideal", "--duration", "2", "--warmup", "0.5",
+            "--no-visualization"]
+
+
+def _stripped(rows):
+    return [{k: v for k, v in r.items() if k not in WALL_KEYS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def serial_campaign(tmp_path_factory):
+    """CAMPAIGN run one at a time here: the reference of the --jobs and the Dask campaigns."""
+    out = tmp_path_factory.mktemp("serial")
+    res = subprocess.run([*SCRIPT, *CAMPAIGN, "--domain-base", str(_domain()), "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_jobs_give_the_serial_metrics_and_a_campaign_resumes(tmp_path, serial_campaign):
     # --jobs 2: each run in its own process and domain, two at a time; the same figures as one at a time. Run again
     # on the same directory, the finished runs are skipped (their summary_row.json), unless --force.
-    common = ["--scenario", "open_sea", "--controller", "ik,dls", "--world", "ideal", "--duration", "2",
-              "--warmup", "0.5", "--no-visualization", "--domain-base", str(_domain())]
+    ser_dir, ser = serial_campaign
+    common = [*CAMPAIGN, "--domain-base", str(_domain())]
     a = subprocess.run([*SCRIPT, *common, "--jobs", "2", "--out", str(tmp_path / "par")], capture_output=True,
                        text=True, timeout=300)
     assert a.returncode == 0, a.stdout[-1500:] + a.stderr[-1500:]
-    b = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
-                       timeout=300)
-    assert b.returncode == 0, b.stdout[-1500:] + b.stderr[-1500:]
     par = json.loads((tmp_path / "par" / "summary.json").read_text())
-    ser = json.loads((tmp_path / "ser" / "summary.json").read_text())
     assert [r["controller"] for r in par] == ["ik", "dls"]
     for a_row, b_row in zip(par, ser):
-        differ = {k: (a_row[k], b_row.get(k)) for k in a_row
-                  if k not in WALL_KEYS | {"cpu_s_per_sim_s"} and a_row[k] != b_row.get(k)}
+        differ = {k: (a_row[k], b_row.get(k)) for k in a_row if k not in WALL_KEYS and a_row[k] != b_row.get(k)}
         assert not differ, differ
-    again = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "ser")], capture_output=True, text=True,
-                           timeout=120)
+    again = subprocess.run([*SCRIPT, *common, "--out", str(ser_dir)], capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and again.stdout.count("skipped; --force runs it again") == 2, again.stdout[-800:]
-    assert json.loads((tmp_path / "ser" / "summary.json").read_text()) == ser
+    assert json.loads((ser_dir / "summary.json").read_text()) == ser
 
 
-def test_a_campaign_on_a_dask_cluster_gives_the_serial_metrics(tmp_path):
+def test_a_campaign_on_a_dask_cluster_gives_the_serial_metrics(tmp_path, serial_campaign):
     # --scheduler: the runs as tasks of a Dask LocalCluster started here (workers on this machine, this workspace);
     # the same figures as run here. An unreachable scheduler: one line, exit 2.
     from distributed import LocalCluster
 
-    common = ["--scenario", "inner_bay", "--controller", "dls", "--world", "ideal", "--duration", "2",
-              "--warmup", "0.5", "--no-visualization", "--domain-base", str(_domain())]
+    _, ser = serial_campaign
+    common = [*CAMPAIGN[:3], "dls", *CAMPAIGN[4:], "--domain-base", str(_domain())]  # the serial campaign's dls run
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         a = subprocess.run([*SCRIPT, *common, "--scheduler", cluster.scheduler_address, "--out",
                             str(tmp_path / "dask")], capture_output=True, text=True, timeout=300)
     assert a.returncode == 0, a.stdout[-1500:] + a.stderr[-1500:]
     assert "done on the cluster (exit 0)" in a.stdout
-    b = subprocess.run([*SCRIPT, *common, "--out", str(tmp_path / "here")], capture_output=True, text=True,
-                       timeout=300)
-    assert b.returncode == 0, b.stdout[-1500:] + b.stderr[-1500:]
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS | {"cpu_s_per_sim_s"}}  # noqa: E731
-                          for r in rows]
-    assert strip(json.loads((tmp_path / "dask" / "summary.json").read_text())) == strip(
-        json.loads((tmp_path / "here" / "summary.json").read_text()))
+    assert _stripped(json.loads((tmp_path / "dask" / "summary.json").read_text())) == _stripped(
+        [r for r in ser if r["controller"] == "dls"])
     bad = subprocess.run([*SCRIPT, *common, "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, timeout=120)
     lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]

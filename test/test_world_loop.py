@@ -24,10 +24,11 @@ def test_the_pure_loop_takes_the_node_graphs_parameters(world, seed, tmp_path):
     w = load_world(world)
     sim = world_loop.sim_values(w, seed)
     # the run's plumbing (the loop hands the tick's joint state over directly, as /joint_states/control_rate)
-    # and the graph's start-up and tick barriers, which a loop without messages has no need of
+    # and the graph's start-up and tick barriers and its message batching, which a loop without messages has no
+    # need of
     plumbing = {"duration_s", "mode", "base_motion_source", "start_gate_topic", "lockstep_min_subscribers",
                 "joint_states_topic", "base_transient_local", "lockstep_min_command_subscribers",
-                "lockstep_wait_for_observer"}
+                "lockstep_wait_for_observer", "joint_state_batch_topic"}
     sim_keys = set(nodes["sim_node"]["ros__parameters"]) - plumbing
     assert {"noise_seed", "plant_seed"} <= sim_keys
     for k in sim_keys:

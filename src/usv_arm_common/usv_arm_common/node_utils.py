@@ -375,6 +375,7 @@ def run_node(make_node: Callable[[], Any], node_name: str, spec: dict[str, Param
             return _stopped(node_name, stop, "during start-up")
         executor = make_executor()
         executor.add_node(node)
+        node.get_logger().debug("built; spinning")  # a supervisor (or a test) can wait for this at debug level
         while not stop and not getattr(node, "done", False) and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         if stop:
