@@ -469,6 +469,10 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_last - recorder.first_tick_wall)
         cpu_end.update(role_cpu(group))
         cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
+        if run.mode == "realtime":
+            # The run is over, but a real-time controller goes on commanding rest on its wall-clock watchdog
+            # (20 Hz): the recorder would never fall quiet, and the drain would take its full cap.
+            group.stop()
         drain_recorder(executor, recorder)
         if fault is None:
             fault = recording_gap(recorder, run)
@@ -706,7 +710,7 @@ def seed_bags(scenario: str, seeds: int, duration_s: float, out: Path) -> list[t
 
 def plan_runs(args) -> list[Run]:
     from usv_motion_player.bag_io import BagError
-    from usv_motion_player.base_motion import load_base_motion
+    from usv_motion_player.base_motion import check_bag
 
     if args.bag is not None:
         scenarios = {args.bag.stem if args.bag.suffix == ".mcap" else args.bag.name: args.bag}
@@ -715,7 +719,7 @@ def plan_runs(args) -> list[Run]:
         scenarios = SCENARIOS if sel == "all" else {sel: SCENARIOS[sel]}
     for name, path in scenarios.items():
         try:  # fail before starting any node: the bag must open and hold a usable base-motion topic
-            load_base_motion(path, base_topic=args.base_topic or None)
+            check_bag(path, base_topic=args.base_topic or None)
         except BagError as e:
             raise ExperimentError(str(e)) from None
     controllers = ALL_CONTROLLERS if args.controller == "all" else [c.strip() for c in args.controller.split(",")]

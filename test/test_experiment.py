@@ -80,13 +80,12 @@ def test_the_loop_runs_through_the_robots_command_interfaces(tmp_path, interface
     assert row["mean_position_error_cm"] < 5.0 and row["mean_attitude_error_deg"] < 2.0, row
 
 
-def test_lockstep_runs_are_deterministic(tmp_path):
+def test_a_baselines_gains_are_in_its_row_and_the_summary(tmp_path):
+    # (That a lockstep run is deterministic: the in-process graph equals the pure loop number for number,
+    # test_world_loop; a run across processes reproduces a stored result, the realistic test below.)
     a, out = _run_in_process(tmp_path, "dls", duration="2", name="a")
     assert a[0]["baseline_gains"] == {"dls_gain": 15.0}
     assert "DLS + velocity feed-forward (MoveIt-Servo-like): gains K 15 /s" in (out / "summary.md").read_text()
-    b, _ = _run_in_process(tmp_path, "dls", duration="2", name="b")
-    strip = lambda rows: [{k: v for k, v in r.items() if k not in WALL_KEYS} for r in rows]  # noqa: E731
-    assert strip(a) == strip(b)
 
 
 def test_real_time_across_processes_runs_on_one_clock(tmp_path):

@@ -192,3 +192,19 @@ def test_csv_bad_input(tmp_path, capsys):
     assert "no column 'time'" in capsys.readouterr().err
     assert import_csv.main([str(p), "--out", str(tmp_path / "o"), "--time-col", "t"]) == 0
     assert "skipped 2 bad rows" in capsys.readouterr().err
+
+
+def test_check_bag_reads_only_the_summary_and_refuses_what_cannot_be_a_base_motion(tmp_path):
+    from usv_motion_player.base_motion import check_bag
+
+    bag = tmp_path / "pose"
+    write_pose_bag(bag, truth(1.0, 10.0), rate=10.0)
+    assert check_bag(bag) == ("/usv/pose", "geometry_msgs/PoseStamped")
+    one = tmp_path / "one"
+    write_pose_bag(one, truth(0.1, 10.0), rate=10.0)  # a single sample
+    with pytest.raises(BagError, match="has 1 samples"):
+        check_bag(one)
+    with pytest.raises(BagError, match="no such file"):
+        check_bag(tmp_path / "missing")
+    with pytest.raises(BagError, match="not in the bag"):
+        check_bag(bag, base_topic="/nope")

@@ -344,6 +344,18 @@ def choose_base_topic(reader: BagReader, base_topic: str | None = None) -> tuple
                    f"the bag has: {', '.join(f'{n} [{t}]' for n, t in sorted(types.items())) or 'nothing'})")
 
 
+def check_bag(path, base_topic: str | None = None) -> tuple[str, str]:
+    """(topic, short type) of the base-motion source, from the bag's summary alone (no message decoded): BagError
+    unless it opens and has a base-motion topic with 2 samples or more. What run_experiment.py checks before it
+    starts a node; the samples' own values are checked where they are read (load_base_motion, in the player)."""
+    reader = BagReader(path)
+    topic, kind = choose_base_topic(reader, base_topic)
+    if reader.topics[topic].count < 2:
+        raise BagError(f"{reader.path}: topic '{topic}' has {reader.topics[topic].count} samples; a base motion "
+                       "needs 2 or more")
+    return topic, kind
+
+
 def _companion(reader: BagReader, base_topic: str, want: str) -> str | None:
     cands = [n for n, i in reader.topics.items() if i.type and short_type(i.type) == want and i.count > 0]
     if not cands:
@@ -404,7 +416,8 @@ def load_base_motion(path, base_topic: str | None = None, imu_translation: str =
                 ck = _clean(ct_ns, cv, list(range(6)), {})
                 if ck.sum() >= 2:
                     comp[want] = _interp_rows((ct_ns[ck] - t0) * 1e-9, cv[ck], t)
-        _, dp, ddp = derivatives(t, p, w_win)
+        if TWIST not in comp or ACCEL not in comp:  # (a pose+twist+accel bag needs no Savitzky-Golay: no scipy)
+            _, dp, ddp = derivatives(t, p, w_win)
         if TWIST in comp:
             v_body, w_body = comp[TWIST][:, :3], comp[TWIST][:, 3:]
         else:
