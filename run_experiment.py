@@ -469,11 +469,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_last - recorder.first_tick_wall)
         cpu_end.update(role_cpu(group))
         cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
-        if run.mode == "realtime":
-            # The run is over, but a real-time controller goes on commanding rest on its wall-clock watchdog
-            # (20 Hz): the recorder would never fall quiet, and the drain would take its full cap.
-            group.stop()
-        drain_recorder(executor, recorder)
+        drain_recorder(executor, recorder, [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
         if fault is None:
             fault = recording_gap(recorder, run)
     finally:
@@ -520,15 +516,21 @@ def exit_text(code: int | None) -> str:
     return f"exited with code {code}"
 
 
-def drain_recorder(executor, recorder, quiet_s: float = 0.5, cap_s: float = 10.0) -> None:
-    """Spin until no message reached the recorder for quiet_s (at most cap_s): a recorder that lagged still
-    has messages queued when the sim exits, and closing it then would drop them."""
+def drain_recorder(executor, recorder, topics, quiet_s: float = 0.5, cap_s: float = 10.0) -> None:
+    """Spin until no message on ``topics`` (the sim's) reached the recorder for quiet_s (at most cap_s): a recorder
+    that lagged still has messages queued when the sim exits, and closing it then would drop them. The sim's
+    topics, not all: they stop with the sim, while a controller that lost its inputs goes on commanding rest on
+    its wall-clock watchdog (the recorder would never fall quiet), and the executor takes the queued messages
+    in the order they came, so once the sim's have stopped coming the others queued with them are in too."""
+    def count():
+        return sum(recorder.topic_counts.get(t, 0) for t in topics)
+
     t_cap = time.monotonic() + cap_s
-    last_n, t_quiet = recorder.messages, time.monotonic() + quiet_s
+    last_n, t_quiet = count(), time.monotonic() + quiet_s
     while time.monotonic() < min(t_quiet, t_cap):
         executor.spin_once(timeout_sec=0.05)
-        if recorder.messages != last_n:
-            last_n, t_quiet = recorder.messages, time.monotonic() + quiet_s
+        if count() != last_n:
+            last_n, t_quiet = count(), time.monotonic() + quiet_s
 
 
 def record_after_fault(executor, recorder, group: "ProcessGroup") -> None:
@@ -666,6 +668,8 @@ def parse_args(argv=None):
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="send the runs to a Dask distributed cluster (e.g. tcp://10.0.0.5:8786) whose workers have "
                          "this workspace at the same path and see --out; the metrics are the same as here")
+    ap.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="S",
+                    help="seconds to keep trying to reach the --scheduler before giving up (default 10)")
     ap.add_argument("--force", action="store_true",
                     help="run again the runs that finished before (their summary_row.json is there); without it a "
                          "campaign resumes where it stopped")
@@ -684,6 +688,8 @@ def parse_args(argv=None):
         ap.error("--seeds generates other realisations of the bundled sea states; it does not apply to --bag")
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
+    if not args.scheduler_timeout > 0:
+        ap.error(f"--scheduler-timeout must be > 0 seconds, got {args.scheduler_timeout}")
     return args
 
 
@@ -1009,7 +1015,9 @@ def run_in_children(runs: list[Run], args, argv: list[str]) -> list[str]:
 
 def child_command(argv: list[str], run: Run, python: str | None = None) -> list[str]:
     """The command that runs one run of this campaign alone (a --jobs child, or a Dask task)."""
-    base = _drop_option(_drop_option([a for a in argv if a != "--force"], "--jobs"), "--scheduler")
+    base = [a for a in argv if a != "--force"]
+    for opt in ("--jobs", "--scheduler", "--scheduler-timeout"):
+        base = _drop_option(base, opt)
     return [python or sys.executable, str(ROOT / "run_experiment.py"), *base, "--jobs", "1", "--force",
             "--only", run.name]
 
@@ -1035,7 +1043,7 @@ def run_on_cluster(runs: list[Run], args, argv: list[str]) -> list[str]:
     except ImportError:
         raise ExperimentError("--scheduler needs dask[distributed] (requirements.txt): run make setup") from None
     try:
-        client = Client(args.scheduler, timeout="10s")
+        client = Client(args.scheduler, timeout=f"{args.scheduler_timeout}s")
     except (OSError, TimeoutError) as e:
         raise SchedulerError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({e}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS` in this workspace") from None

@@ -163,7 +163,8 @@ class Graph:
     def run_to_end(self, wall_timeout_s: float) -> bool:
         """Spin until the sim exits (at duration_s); True if it exited 0."""
         self.spin_until(lambda: not self.alive("sim"), wall_timeout_s)
-        rexp.drain_recorder(self.executor, self.recorder)  # the last messages reach the recorder
+        rexp.drain_recorder(self.executor, self.recorder,  # the last messages reach the recorder
+                            [t for t in self.sim_topics if t not in self.recorder.excluded])
         p = self.group.procs.get("sim")
         return p is not None and p.poll() == 0
 

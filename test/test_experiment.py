@@ -369,7 +369,8 @@ def test_a_campaign_on_a_dask_cluster_gives_the_serial_metrics(tmp_path, serial_
     assert "done on the cluster (exit 0)" in a.stdout
     assert _stripped(json.loads((tmp_path / "dask" / "summary.json").read_text())) == _stripped(
         [r for r in ser if r["controller"] == "dls"])
-    bad = subprocess.run([*SCRIPT, *common, "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "bad")],
+    bad = subprocess.run([*SCRIPT, *common, "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", "1",
+                          "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, timeout=120)
     lines = [ln for ln in bad.stderr.splitlines() if ln.strip()]
     assert bad.returncode == 2 and len(lines) == 1 and "--scheduler tcp://127.0.0.1:9" in lines[0], bad.stderr[-800:]
