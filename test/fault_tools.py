@@ -692,7 +692,7 @@ def scenario_rough_sea(out: Path, domain: int, duration_s: float = 5.0) -> dict:
     bag_dir = out / "bags"
     env = rexp.workspace_env(domain)
     mk = subprocess.run([str(rexp.executable("usv_motion_player", "make_bags")), "--scenario", "open_sea_ss3",
-                         "--Hs", "2.5", "--Tp", "8", "--duration", "30", "--out", str(bag_dir)],
+                         "--Hs", "2.5", "--Tp", "8", "--duration", str(duration_s + 5.0), "--out", str(bag_dir)],
                         env=env, capture_output=True, text=True, timeout=120)
     if mk.returncode != 0:
         raise RuntimeError(f"make_bags failed: {mk.stderr.strip()[-300:]}")

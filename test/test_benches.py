@@ -39,7 +39,7 @@ def test_mpc_step_bench_prints_the_issue_keys():
 
 
 def test_observer_bench_scores_both_estimators_on_each_cell(tmp_path):
-    r = run_bench("observer_tm.py", "--quick", "--duration", "3", "--warmup", "1", "--jobs", "1",
+    r = run_bench("observer_tm.py", "--quick", "--duration", "3", "--warmup", "1", "--jobs", "2",
                   "--out", str(tmp_path))
     assert len(r["rows"]) == 4 and (tmp_path / "table.md").exists()
     for row in r["rows"]:
@@ -142,7 +142,7 @@ def test_render_run_draws_two_runs_side_by_side_as_a_gif_and_refuses_a_missing_d
     domain = (int(env.get("ROS_DOMAIN_ID", "0")) + 37) % 200 + 1
     env["ROS_DOMAIN_ID"] = str(domain)
     p = subprocess.run([sys.executable, str(ROOT / "run_experiment.py"), "--world", "ideal", "--scenario", "open_sea",
-                        "--controller", "mpc", "--duration", "4", "--warmup", "1", "--in-process", "--quiet",
+                        "--controller", "mpc", "--duration", "2.5", "--warmup", "1", "--in-process", "--quiet",
                         "--out", str(tmp_path / "runs"), "--domain-base", str(domain)],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=180)
     assert p.returncode == 0, p.stderr[-2000:]

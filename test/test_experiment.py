@@ -92,7 +92,7 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     # Real time: the sim paces /clock on the wall clock and the player follows it (one clock, not two started
     # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
     out = tmp_path / "rt"
-    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "4", "--world", "ideal",
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "3", "--world", "ideal",
                           "--warmup", "1", "--mode", "realtime", "--out", str(out), "--domain-base", str(_domain())],
                          capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]

@@ -15,7 +15,7 @@ from helpers import truth, write_imu_bag, write_odom_bag, write_pose_bag  # noqa
 pytestmark = pytest.mark.integration
 
 
-def _run(tmp_path, bag, duration="8"):
+def _run(tmp_path, bag, duration="5"):
     out = tmp_path / "out"
     code = run_experiment.main(["--bag", str(bag), "--controller", "dls", "--world", "ideal", "--duration", duration, "--warmup", "1",
                                 "--in-process", "--quiet", "--out", str(out),
@@ -43,7 +43,7 @@ def test_a_sparse_bag_runs_without_the_sim_waiting_for_base_motion(tmp_path, kin
 
 def test_a_bag_with_a_2_s_gap_completes_holds_the_base_and_says_so(tmp_path):
     bag = tmp_path / "gap"
-    write_pose_bag(bag, truth(12.0, 100.0), rate=100.0, gap=(4.0, 6.0))
+    write_pose_bag(bag, truth(12.0, 100.0), rate=100.0, gap=(2.0, 4.0))
     row, rec, last_diag = _run(tmp_path, bag)
     assert last_diag(rec, "player_node", "gaps") == 1
     assert last_diag(rec, "sim_node", "base_wait_timeouts") == 0
