@@ -397,12 +397,13 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             nodes += sim_nodes
             for n in sim_nodes:
                 executor.add_node(n)
-            fault = start_sim_gated(executor, recorder, group, gate, lambda: None,
-                                    [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
+            fault = open_gate_once_recorded(executor, recorder, group, gate,
+                                            [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
         else:
             env = workspace_env(run.domain_id)
-            # Everyone but the clock master first; the sim (which starts the run) once the recorder hears them
-            # all, so the recording holds every message from tick 0 on.
+            # Every node at once, so their start-ups (imports, mostly) overlap: the sim, the clock master, holds
+            # tick 0 until its start gate opens, once the recorder hears every node and the sim, so the recording
+            # holds every message from tick 0 on. (Started last, the sim's start-up added about 1 s to each run.)
             # Real time: the stand-ins for the sea and the arm's hardware (player, sim), which a robot's computer does
             # not run, yield the CPU to the nodes that would run there (observer, estimator, controller).
             nice = {"player": REALTIME_NICE, "sim": REALTIME_NICE} if run.mode == "realtime" else {}
@@ -412,13 +413,13 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
                             nice=nice.get(role, 0))
             group.start("controller", [str(executable("arm_mpc_controller", run.controller_node)), *ros_args], env,
                         run.out_dir / "controller.log")
+            pkg, exe, _node, cfg = NODES["sim"]
+            group.start("sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log",
+                        nice=nice.get("sim", 0))
             fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
             if fault is None:
-                pkg, exe, _node, cfg = NODES["sim"]
-                fault = start_sim_gated(executor, recorder, group, gate, lambda: group.start(
-                    "sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log",
-                    nice=nice.get("sim", 0)),
-                    [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
+                fault = open_gate_once_recorded(executor, recorder, group, gate,
+                                                [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
         last_print = 0.0
         sim_done = fault is not None
         cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
@@ -568,13 +569,12 @@ class StartGate:
         self._pub.publish(self._msg)
 
 
-def start_sim_gated(executor, recorder, group: "ProcessGroup", gate: StartGate, start_sim, topics,
-                    timeout_s: float | None = None) -> str | None:
-    """Start the sim (start_sim()), wait until the recorder's subscriptions are matched to its publishers on
-    ``topics`` (the run's sim_output_topics, less what the recorder leaves out), then
-    open its start gate: the sim's own barrier sees only its writers' side of a match, and what a writer sends
-    before the reader's side matched too is lost to a volatile reader (README, Robustness). A fault text, or None."""
-    start_sim()
+def open_gate_once_recorded(executor, recorder, group: "ProcessGroup", gate: StartGate, topics,
+                            timeout_s: float | None = None) -> str | None:
+    """Wait until the recorder's subscriptions are matched to the sim's publishers on ``topics`` (the run's
+    sim_output_topics, less what the recorder leaves out), then open the sim's start gate: the sim's own barrier
+    sees only its writers' side of a match, and what a writer sends before the reader's side matched too is lost
+    to a volatile reader (README, Robustness). A fault text, or None."""
     fault = wait_for_publishers(executor, recorder, group, topics,
                                 STARTUP_TIMEOUT_S if timeout_s is None else timeout_s)
     if fault is None:

@@ -121,13 +121,14 @@ class Graph:
             node = factory(self.context)
             self.extra.append(node)
             self.executor.add_node(node)
-        for role in ("observer", "player", "controller"):
+        for role in ("observer", "player", "controller", "sim"):  # all at once, as run_experiment.py starts them
             self.group.start(role, self.command(role), self.env, self.out / f"{role}.log")
         fault = rexp.wait_for_publishers(self.executor, self.recorder, self.group,
                                          startup_topics or rexp.STARTUP_TOPICS, 120.0)
         if fault is None:
-            fault = rexp.start_sim_gated(self.executor, self.recorder, self.group, self.gate, lambda: self.group.start(
-                "sim", self.command("sim"), self.env, self.out / "sim.log"), self.sim_topics, 120.0)
+            fault = rexp.open_gate_once_recorded(self.executor, self.recorder, self.group, self.gate,
+                                                 [t for t in self.sim_topics if t not in self.recorder.excluded],
+                                                 120.0)
         if fault:
             raise RuntimeError(fault)
 
