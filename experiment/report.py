@@ -28,13 +28,13 @@ def _fmt(x, nd=2):
 
 def _spread(values):
     """mean ± the half-width of its 95 % confidence interval (Student's t over the seeds), or the value alone."""
-    from scipy.stats import t as student_t
-
     vals = [v for v in values if v is not None]
     if not vals:
         return None, None
     if len(vals) == 1:
         return vals[0], None
+    from scipy.stats import t as student_t  # here: scipy.stats takes 0.6 s to import, and one seed needs none
+
     n = len(vals)
     return statistics.fmean(vals), float(student_t.ppf(0.975, n - 1) * statistics.stdev(vals) / n ** 0.5)
 

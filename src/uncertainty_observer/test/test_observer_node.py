@@ -162,7 +162,7 @@ def test_independent_mode_has_no_inertia():
 T_TRUE = [0.04, 0.05, 0.06, 0.07, 0.05, 0.08, 0.06]
 
 
-def lag_data(rate_hz, seconds=6.0, seed=0, jitter_s=2e-4, drop=0.01):
+def lag_data(rate_hz, seconds=4.0, seed=0, jitter_s=2e-4, drop=0.01):
     """Commands on the 10 ms ticks and the joint states of first-order lags (T_TRUE) sampled off the grid:
     a random phase, uniform jitter and dropped samples. Returns (commands [(ns, u)], samples [(ns, q, v)])."""
     import numpy as np

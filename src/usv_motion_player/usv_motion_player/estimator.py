@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from filterpy.kalman import KalmanFilter
 
 from usv_arm_common.base_samples import GRAVITY
 from usv_arm_common.rotations import rpy_matrix, skew
@@ -101,6 +100,10 @@ class UsvStateEstimator:
         self.prm = params
         self.r_imu = np.asarray(params.imu_lever_arm, float)
         self.ell = np.asarray(params.gnss_lever_arm, float) - self.r_imu
+        # Imported here: filterpy loads scipy.stats (0.4 s), and the parameters (EstimatorParams, which every
+        # world file's loading reads) need none of it.
+        from filterpy.kalman import KalmanFilter
+
         self.kf = KalmanFilter(dim_x=15, dim_z=3)
         s = params
         self.kf.P = np.diag([s.initial_position_sigma ** 2] * 3 + [s.initial_velocity_sigma ** 2] * 3
