@@ -716,7 +716,7 @@ def seed_bags(scenario: str, seeds: int, duration_s: float, out: Path) -> list[t
 
 def plan_runs(args) -> list[Run]:
     from usv_motion_player.bag_io import BagError
-    from usv_motion_player.base_motion import check_bag
+    from usv_motion_player.base_motion import check_bag, load_base_motion
 
     if args.bag is not None:
         scenarios = {args.bag.stem if args.bag.suffix == ".mcap" else args.bag.name: args.bag}
@@ -725,7 +725,9 @@ def plan_runs(args) -> list[Run]:
         scenarios = SCENARIOS if sel == "all" else {sel: SCENARIOS[sel]}
     for name, path in scenarios.items():
         try:  # fail before starting any node: the bag must open and hold a usable base-motion topic
-            check_bag(path, base_topic=args.base_topic or None)
+            # A bag of the user's is decoded and its samples checked (a second, in one line if bad); the bundled
+            # ones, which the tests check, only by their summary: decoding them cost every run a second.
+            (load_base_motion if args.bag is not None else check_bag)(path, base_topic=args.base_topic or None)
         except BagError as e:
             raise ExperimentError(str(e)) from None
     controllers = ALL_CONTROLLERS if args.controller == "all" else [c.strip() for c in args.controller.split(",")]

@@ -51,3 +51,14 @@ def test_a_bag_with_a_2_s_gap_completes_holds_the_base_and_says_so(tmp_path):
     assert 1700 <= last_diag(rec, "sim_node", "stale_base_steps") <= 1810
     halts = [d for _, d in rec.diagnostics.get("dls_node", []) if d.get("halt_reason") == "base_motion_stale"]
     assert halts, "the controller did not halt on the stale base"
+
+
+def test_a_bag_of_the_users_with_no_usable_sample_is_one_line_before_any_node_starts(tmp_path, capsys):
+    bag = tmp_path / "all_nan"
+    write_pose_bag(bag, truth(1.0, 100.0), rate=100.0, nan_at=tuple(range(100)), twist=False)
+    code = run_experiment.main(["--bag", str(bag), "--controller", "dls", "--world", "ideal", "--duration", "1",
+                                "--warmup", "0.5", "--quiet", "--out", str(tmp_path / "out"),
+                                "--domain-base", os.environ["ROS_DOMAIN_ID"]])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 1 and len(err) == 1 and "fewer than 2 usable samples" in err[0] and str(bag) in err[0], err
+    assert not (tmp_path / "out").exists()  # refused before anything ran

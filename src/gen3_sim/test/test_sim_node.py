@@ -1,6 +1,5 @@
 """sim_node in-process: lockstep protocol, determinism, bad inputs, stale base, command timeout, params."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -381,3 +380,13 @@ def test_the_live_view_publishes_the_robot_description_and_the_scene():
     ns = {(m.ns, m.header.frame_id) for m in got["markers"][-1].markers}
     assert {("deck", "usv"), ("plate", "end_effector_link")} <= ns
     assert 10 <= len(got["markers"]) <= 17  # 50 Hz over 0.3 s of sim time
+
+
+def test_a_batch_topic_in_real_time_is_refused_naming_the_parameter():
+    from gen3_sim.params import check_grid
+    from usv_arm_common.node_utils import defaults
+
+    p = {**defaults(PARAMS), "mode": "realtime", "joint_state_batch_topic": "/b"}
+    with pytest.raises(ValueError, match="joint_state_batch_topic"):
+        check_grid(p)
+    check_grid({**p, "mode": "lockstep"})

@@ -428,3 +428,13 @@ def test_a_lockstep_batch_gives_the_estimates_of_its_samples_one_by_one():
         for n in (single, batched, peer):
             n.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_a_batch_topic_in_real_time_is_refused_naming_the_parameter():
+    from usv_arm_common.node_utils import defaults
+    from uncertainty_observer.params import PARAMS, check_values
+
+    values = {**defaults(PARAMS), "mode": "realtime", "joint_state_batch_topic": "/b"}
+    with pytest.raises(ValueError, match="joint_state_batch_topic"):
+        check_values(values)
+    check_values({**values, "mode": "lockstep"})
