@@ -161,6 +161,21 @@ def sim_output_topics(overrides: dict | None = None) -> list[str]:
                                                     if cfg.get(f"{k}_enabled")]
 
 
+def recorder_exclusions(overrides: dict | None = None) -> tuple[str, ...]:
+    """The sim's topics the recorder leaves out: its 1 kHz joint states in real time (their delivery to one more
+    reader costs CPU the loop needs on a small machine) and whenever the sim batches them (the batch, recorded,
+    holds the same samples)."""
+    cfg = sim_config(overrides)
+    return (cfg["joint_states_topic"],) if cfg["mode"] == "realtime" or cfg.get("joint_state_batch_topic") else ()
+
+
+def recorded_sim_topics(overrides: dict | None = None) -> list[str]:
+    """sim_output_topics less recorder_exclusions: what the start gate waits to be recorded, and what the end of a
+    run waits to fall quiet."""
+    excluded = recorder_exclusions(overrides)
+    return [t for t in sim_output_topics(overrides) if t not in excluded]
+
+
 def sim_evaluation_topics(overrides: dict | None = None) -> list[str]:
     """The sim's topics offered transient local, and recorded so (see Recorder): what only the evaluation reads
     (true end-effector pose, true T_m) and the hull sensors it simulates (their reader, the estimator, must get
@@ -384,10 +399,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
         executor = make_executor_for(context)
         sim_ov = run_overrides(run)["sim_node"]["ros__parameters"]
         recorder = Recorder(bag_out, context=context, transient_local_topics=sim_evaluation_topics(sim_ov),
-                            # The 1 kHz joint states: in real time their delivery to one more reader costs CPU
-                            # the loop needs; in lockstep the batch holds the same samples.
-                            exclude_topics=(sim_config(sim_ov)["joint_states_topic"],)
-                            if run.mode == "realtime" or sim_ov.get("joint_state_batch_topic") else ())
+                            exclude_topics=recorder_exclusions(sim_ov))
+        sim_topics = recorded_sim_topics(sim_ov)
         executor.add_node(recorder)
         gate = StartGate(context)
         executor.add_node(gate.node)
@@ -397,8 +410,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             nodes += sim_nodes
             for n in sim_nodes:
                 executor.add_node(n)
-            fault = open_gate_once_recorded(executor, recorder, group, gate,
-                                            [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
+            fault = open_gate_once_recorded(executor, recorder, group, gate, sim_topics)
         else:
             env = workspace_env(run.domain_id)
             # Every node at once, so their start-ups (imports, mostly) overlap: the sim, the clock master, holds
@@ -418,8 +430,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
                         nice=nice.get("sim", 0))
             fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
             if fault is None:
-                fault = open_gate_once_recorded(executor, recorder, group, gate,
-                                                [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
+                fault = open_gate_once_recorded(executor, recorder, group, gate, sim_topics)
         last_print = 0.0
         sim_done = fault is not None
         cpu0 = None  # CPU seconds per role at the first tick past 0 (start-up, i.e. imports, excluded)
@@ -470,7 +481,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             rtf = (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9 / (t_last - recorder.first_tick_wall)
         cpu_end.update(role_cpu(group))
         cpu = cpu_per_sim_second(cpu0, cpu_end, (recorder.sim_time_ns - recorder.first_tick_sim_ns) / 1e9)
-        drain_recorder(executor, recorder, [t for t in sim_output_topics(sim_ov) if t not in recorder.excluded])
+        drain_recorder(executor, recorder, sim_topics)
         if fault is None:
             fault = recording_gap(recorder, run)
     finally:
@@ -572,7 +583,7 @@ class StartGate:
 def open_gate_once_recorded(executor, recorder, group: "ProcessGroup", gate: StartGate, topics,
                             timeout_s: float | None = None) -> str | None:
     """Wait until the recorder's subscriptions are matched to the sim's publishers on ``topics`` (the run's
-    sim_output_topics, less what the recorder leaves out), then open the sim's start gate: the sim's own barrier
+    recorded_sim_topics), then open the sim's start gate: the sim's own barrier
     sees only its writers' side of a match, and what a writer sends before the reader's side matched too is lost
     to a volatile reader (README, Robustness). A fault text, or None."""
     fault = wait_for_publishers(executor, recorder, group, topics,

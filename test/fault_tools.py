@@ -82,7 +82,7 @@ class Graph:
         for role, vals in (overrides or {}).items():
             ov[role].update(vals)
         self.sim_overrides = ov["sim"]
-        self.sim_topics = rexp.sim_output_topics(ov["sim"])
+        self.sim_topics = rexp.recorded_sim_topics(ov["sim"])
         self.params = self.out / "run_params.yaml"
         self.params.write_text(yaml.safe_dump({self.node_names[r]: {"ros__parameters": v} for r, v in ov.items()}))
         self.env = rexp.workspace_env(domain)
@@ -109,11 +109,9 @@ class Graph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=self.domain)
         self.executor = rexp.make_executor_for(self.context)
-        # As run_experiment.py records: the 1 kHz joint states as the sim's batches when it sends them.
-        self.recorder = Recorder(self.out / "recording", context=self.context,
+        self.recorder = Recorder(self.out / "recording", context=self.context,  # as run_experiment.py records
                                  transient_local_topics=rexp.sim_evaluation_topics(self.sim_overrides),
-                                 exclude_topics=(rexp.sim_config(self.sim_overrides)["joint_states_topic"],)
-                                 if self.sim_overrides.get("joint_state_batch_topic") else ())
+                                 exclude_topics=rexp.recorder_exclusions(self.sim_overrides))
         self.executor.add_node(self.recorder)
         self.gate = rexp.StartGate(self.context)
         self.executor.add_node(self.gate.node)
@@ -127,8 +125,7 @@ class Graph:
                                          startup_topics or rexp.STARTUP_TOPICS, 120.0)
         if fault is None:
             fault = rexp.open_gate_once_recorded(self.executor, self.recorder, self.group, self.gate,
-                                                 [t for t in self.sim_topics if t not in self.recorder.excluded],
-                                                 120.0)
+                                                 self.sim_topics, 120.0)
         if fault:
             raise RuntimeError(fault)
 
@@ -164,8 +161,7 @@ class Graph:
     def run_to_end(self, wall_timeout_s: float) -> bool:
         """Spin until the sim exits (at duration_s); True if it exited 0."""
         self.spin_until(lambda: not self.alive("sim"), wall_timeout_s)
-        rexp.drain_recorder(self.executor, self.recorder,  # the last messages reach the recorder
-                            [t for t in self.sim_topics if t not in self.recorder.excluded])
+        rexp.drain_recorder(self.executor, self.recorder, self.sim_topics)  # the last messages reach the recorder
         p = self.group.procs.get("sim")
         return p is not None and p.poll() == 0
 
@@ -263,6 +259,11 @@ def _ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+def _by_name(idx: dict, vals) -> list:
+    """A message's values in NAMES order (idx: name -> index in vals); NaN where a joint or its value is missing."""
+    return [vals[idx[n]] if n in idx and idx[n] < len(vals) else math.nan for n in NAMES]
+
+
 class Recording:
     """The messages of one run's mcap that the fault checks need, decoded once."""
 
@@ -291,7 +292,7 @@ class Recording:
             idx = {n: i for i, n in enumerate(m.name)}
             vals = getattr(m, field)
             ts.append(_ns(m.header.stamp) / 1e9)
-            rows.append([vals[idx[n]] if n in idx and idx[n] < len(vals) else math.nan for n in NAMES])
+            rows.append(_by_name(idx, vals))
         return np.array(ts), np.array(rows, dtype=float).reshape(-1, 7)
 
     def _batched(self, field: str):
@@ -300,9 +301,8 @@ class Recording:
         for m in self.msgs[BATCH_TOPIC]:
             idx = {n: i for i, n in enumerate(m.joint_names)}
             for sample in batch_samples(m):
-                vals = sample[k]
                 ts.append(sample[0] / 1e9)
-                rows.append([vals[idx[n]] if n in idx and idx[n] < len(vals) else math.nan for n in NAMES])
+                rows.append(_by_name(idx, sample[k]))
         return np.array(ts), np.array(rows, dtype=float).reshape(-1, 7)
 
     def commands(self):

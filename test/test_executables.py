@@ -46,14 +46,11 @@ def _node_args(pkg, exe):
     return args
 
 
-def _signal_after(args, env, delay, sig, timeout, must_be_running=False):
+def _signal_after(args, env, delay, sig, timeout):
     """Start the node, send it ``sig`` after ``delay`` s, and return (its exit code, its output); never leaves it."""
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         time.sleep(delay)
-        if must_be_running:
-            early = proc.stdout.read().decode(errors="replace")[-600:] if proc.poll() is not None else ""
-            assert proc.poll() is None, f"{Path(args[0]).name} exited early: {early}"
         proc.send_signal(sig)
         out, _ = proc.communicate(timeout=timeout)
     finally:
@@ -61,10 +58,6 @@ def _signal_after(args, env, delay, sig, timeout, must_be_running=False):
             proc.kill()
             proc.wait()
     return proc.returncode, out.decode(errors="replace")
-
-
-def _logger(exe):
-    return exe  # each executable's node is named as the executable
 
 
 def test_every_node_starts_and_stops_on_sigint(env):
@@ -76,7 +69,7 @@ def test_every_node_starts_and_stops_on_sigint(env):
     procs = {}
     try:
         for pkg, exe in EXECUTABLES:
-            args = _node_args(pkg, exe) + ["--log-level", f"{_logger(exe)}:=debug"]
+            args = _node_args(pkg, exe) + ["--log-level", f"{exe}:=debug"]  # each node is named as its executable
             procs[exe] = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         out = {exe: b"" for exe in procs}
         up = set()

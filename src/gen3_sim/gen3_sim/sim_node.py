@@ -74,7 +74,8 @@ class SimNode(Node):
         self.pub_batch = (self.create_publisher(JointTrajectory, p["joint_state_batch_topic"], qos)
                           if p["joint_state_batch_topic"] else None)
         self._batch = BatchWriter(self.names) if self.pub_batch is not None else None
-        self._js_listened = True  # /joint_states has a subscriber (with a batch: checked once per period)
+        self._js_listened = True  # publish /joint_states (with a batch: only while it has a subscriber, checked
+        # once a period; without one always)
         self._last_batch = None
         self.pub_ee = self.create_publisher(PoseStamped, p["ee_pose_topic"], eval_qos)
         self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], eval_qos)
@@ -193,11 +194,10 @@ class SimNode(Node):
             if control:  # the period's last sample: the batch goes out before the tick's control-rate state
                 self._last_batch = batch.take()
                 self.pub_batch.publish(self._last_batch)
-        if batch is None or self._js_listened:
+        if self._js_listened or control:  # (the tick's state also goes to the control-rate topic and re-sends)
             messages.fill_joint_state(m, stamp_ns, q, v, tau)
+        if self._js_listened:
             self.pub_js.publish(m)
-        elif control:
-            messages.fill_joint_state(m, stamp_ns, q, v, tau)
         self._last_js = m  # the resend publishes the newest state: this object, as last filled
         if control:
             if self.pub_js_ctl is not None:
@@ -210,7 +210,7 @@ class SimNode(Node):
         if self._last_batch is not None:
             self.pub_batch.publish(self._last_batch)
         if self._last_js is not None:
-            if self._batch is None or self._js_listened:
+            if self._js_listened:
                 self.pub_js.publish(self._last_js)
             if self.pub_js_ctl is not None:
                 self.pub_js_ctl.publish(self._last_js)

@@ -36,8 +36,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from uncertainty_observer.observer import TimeConstantObserver
-from usv_arm_common.joint_state_batch import batch_samples
 from uncertainty_observer.params import NODE_NAME, PARAMS, check_values, model_inertia, observer_params
+from usv_arm_common.joint_state_batch import batch_samples
 from usv_arm_common.node_utils import (OK, WARN, ParameterError, declare, diagnostic_array, ns_to_stamp, reliable_qos,
                                        run_node, stamp_to_ns)
 
@@ -115,9 +115,7 @@ class ObserverNode(Node):
         else None (counted, warned)."""
         idx = {n: i for i, n in enumerate(names)}
         if len(idx) != len(names) or any(j not in idx for j in self.joints) or n_velocity != len(names):
-            self.count["rejected_names"] += 1
-            self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
-                       "(or velocity has another length); message ignored")
+            self._reject_names(names, what)
             return None
         if len(names) != len(self.joints):  # extra unknown names: rejected too (a wiring mistake)
             self.count["rejected_names"] += 1
@@ -125,6 +123,11 @@ class ObserverNode(Node):
                        f"{sorted(set(names) - set(self.joints))}; message ignored")
             return None
         return idx
+
+    def _reject_names(self, names, what):
+        self.count["rejected_names"] += 1
+        self._warn("names_" + what, f"{what}: names {names} do not match {self.joints} one to one "
+                   "(or velocity has another length); message ignored")
 
     def _extract(self, msg, what):
         """7 velocities in our joint order (joint states: with the positions, or None), or None (bad message:
@@ -203,8 +206,8 @@ class ObserverNode(Node):
             if samples and samples[-1][0] == self.last_js_ns:
                 samples = samples[-1:]
             for ns, q, v, _tau in samples:
-                if len(v) != len(idx):
-                    self._order([], -1, "joint_states")  # counted and warned as a length mismatch
+                if len(v) != len(idx):  # this point's velocities do not fit the names: it alone is dropped
+                    self._reject_names(names, "joint_states")
                     continue
                 vq = self._values(idx, v, q, "joint_states")
                 if vq is not None:

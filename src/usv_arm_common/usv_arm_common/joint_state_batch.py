@@ -18,6 +18,8 @@ import array
 
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .node_utils import stamp_to_ns
+
 MESSAGE_TYPE = "trajectory_msgs/msg/JointTrajectory"
 TOPIC = "/gen3_sim/joint_states_batch"  # the name run_experiment.py gives it (the nodes' parameters default to '')
 
@@ -65,6 +67,5 @@ class BatchWriter:
 def batch_samples(msg) -> list:
     """[(stamp_ns, positions, velocities, effort)] of a batch, in its order (each field a sequence of floats, in
     ``msg.joint_names`` order)."""
-    t0 = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-    return [(t0 + int(pt.time_from_start.sec) * 1_000_000_000 + int(pt.time_from_start.nanosec),
-             pt.positions, pt.velocities, pt.effort) for pt in msg.points]
+    t0 = stamp_to_ns(msg.header.stamp)
+    return [(t0 + stamp_to_ns(pt.time_from_start), pt.positions, pt.velocities, pt.effort) for pt in msg.points]
