@@ -35,6 +35,7 @@ Departures from the paper, and why:
 from __future__ import annotations
 
 import math
+import signal
 import time
 from dataclasses import dataclass, field, fields
 
@@ -464,9 +465,15 @@ class MPC:
             self._solver.update(Px=Px, q=q, l=lo, u=hi)
         if ext is not None:
             ext.solve()
-            return ext.info, ext.solution.x
-        res = self._solver.solve(raise_error=False)
-        return res.info, res.x
+            info, x = ext.info, ext.solution.x
+        else:
+            res = self._solver.solve(raise_error=False)
+            info, x = res.info, res.x
+        if info.status == "interrupted":
+            # OSQP catches a SIGINT that arrives during its iterations and only reports it: deliver it again,
+            # so that a Ctrl-C stops the node whenever it comes (the period itself gets the fallback).
+            signal.raise_signal(signal.SIGINT)
+        return info, x
 
     def reset(self) -> None:
         """Forget the plan and the warm start (e.g. after the arm was stopped by someone else)."""

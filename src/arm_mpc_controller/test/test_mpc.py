@@ -331,3 +331,31 @@ def test_invalid_posture_and_bounds_are_ignored_as_before(model):
                            (None, (np.full(7, -np.inf), np.zeros(7))), (None, (np.zeros(7),))):
         res = MPC(7, prm).solve(*args, u_pref, bounds)
         assert res.status == ref.status and np.array_equal(res.u_sequence, ref.u_sequence)
+
+
+def test_a_sigint_during_the_solve_reaches_the_process(model):
+    """OSQP catches a SIGINT that arrives mid-solve and only reports it; the MPC delivers it again (Ctrl-C works)."""
+    import os
+    import signal
+    import threading
+
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, _f: got.append(signum))
+    try:
+        # A solve that cannot converge (eps 1e-15) and runs until its 2 s time limit, so the signal lands inside it.
+        mpc = MPC(7, params(model, eps_abs=1e-15, eps_rel=0.0, max_iter=10**9, max_solve_time_s=2.0))
+        rng = np.random.default_rng(0)
+        args = (rng.normal(size=(6, 7)), np.zeros(6), np.zeros(7), T_NOM, 0.1 * rng.normal(size=(mpc.N_p, 12)),
+                np.zeros(7))
+        timer = threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
+        res = mpc.solve(*args)
+        timer.join()
+        for _ in range(10):  # Python runs the handler at its next bytecode boundary
+            if got:
+                break
+            threading.Event().wait(0.01)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert res.reason == "solver: interrupted" and res.status.startswith("fallback")
+    assert got == [signal.SIGINT]
