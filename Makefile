@@ -29,8 +29,12 @@ demo: setup
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) run_experiment.py --scenario all --controller all --duration 60 --out out/demo
 	@cat out/demo/summary.md
 
+# The tests two at a time (pytest-xdist, one file per worker so a module's fixtures are made once), then those
+# marked serial alone: their outcome depends on wall-clock timing, which a second test on the cores would upset.
+TEST_JOBS ?= 2
 test: setup
-	$(TEST_ENV) $(PY) -m pytest -q src test
+	$(TEST_ENV) $(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m "not serial" src test
+	$(TEST_ENV) $(PY) -m pytest -q -m serial src test
 
 clean:
 	rm -rf build install log log_colcon_build.txt out

@@ -402,10 +402,17 @@ def scenario_controller_killed(out: Path, domain: int, kill_at_sim_s: float = 1.
     """run_experiment.py as the user runs it; SIGKILL its controller process once the sim passed kill_at_sim_s.
 
     The kill follows the progress lines (one per 2 s of wall time): duration_s must leave the run time to reach
-    the kill at its real-time factor (about 2 here; a 4 s run once ended before the kill)."""
+    the kill at its real-time factor (about 2 here; a 4 s run once ended before the kill). The world is the ideal
+    one with the sim's lockstep input timeout at 1 s instead of 5 s, a world file of the user's as the README
+    describes: the sim then goes on without the dead controller's commands sooner."""
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    world = out / "ideal_1s_input_timeout.yaml"
+    world.write_text(yaml.safe_dump({"base": "ideal", "description": "ideal, the sim's lockstep input timeout 1 s",
+                                     "nodes": {"sim_node": {"lockstep_input_timeout_s": 1.0}}}))
     cmd = [sys.executable, str(ROOT / "run_experiment.py"), "--scenario", "open_sea", "--controller", "mpc",
-           "--world", "ideal", "--duration", str(duration_s), "--warmup", "0.5", "--out", str(out), "--domain-base", str(domain)]
+           "--world", str(world), "--duration", str(duration_s), "--warmup", "0.5", "--out", str(out),
+           "--domain-base", str(domain)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     err_chunks: list[str] = []

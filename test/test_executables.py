@@ -23,7 +23,8 @@ EXECUTABLES = [
 ]
 TOOLS = [("usv_motion_player", "make_bags"), ("usv_motion_player", "import_csv")]
 
-pytestmark = pytest.mark.integration
+# serial: signals sent at chosen moments of a start-up (pytest.ini)
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 
 @pytest.fixture(scope="module")

@@ -88,6 +88,7 @@ def test_a_baselines_gains_are_in_its_row_and_the_summary(tmp_path):
     assert "DLS + velocity feed-forward (MoveIt-Servo-like): gains K 15 /s" in (out / "summary.md").read_text()
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     # Real time: the sim paces /clock on the wall clock and the player follows it (one clock, not two started
     # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
@@ -104,6 +105,7 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     assert row["observer_periods_published_pct"] > 50.0, row
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_interrupted_run_leaves_no_process(tmp_path, jobs):
     # --jobs 2: two runs at once, each in a child run_experiment.py: the children and their nodes stop too

@@ -10,7 +10,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # --import-mode=importlib: test/ is not on sys.path
 import fault_tools as ft  # noqa: E402
 
-pytestmark = pytest.mark.integration
+# serial: each fault is timed against wall-clock timeouts (conftest.py, pytest.ini)
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 
 def _domain(offset: int) -> int:

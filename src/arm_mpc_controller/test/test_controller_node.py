@@ -268,6 +268,7 @@ def test_nan_inputs_are_rejected_and_counted(ros):
         f.close()
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_realtime_without_base_motion_halts_with_its_status(ros):
     from arm_mpc_controller.status import STATUS_HALT_NO_BASE
 
@@ -365,6 +366,7 @@ def _run_clocked(f, seconds, rate_hz, seed, js_until=None, q_offset=0.1):
     return t_js
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 @pytest.mark.parametrize("rate_hz", [250, 500, 1000])
 def test_realtime_ticks_on_its_timer_whatever_the_joint_states_rate_and_phase(ros, rate_hz):
     f = Clocked(ros, "dls_node")
@@ -387,6 +389,7 @@ def test_realtime_ticks_on_its_timer_whatever_the_joint_states_rate_and_phase(ro
         f.close()
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_realtime_joint_states_that_stop_bring_the_arm_to_rest(ros):
     from std_msgs.msg import Int8
 

@@ -207,6 +207,7 @@ def test_a_bad_trajectory_is_rejected_and_the_next_ones_are_followed_again():
     assert np.abs(js[800_000_000] - target).max() < 3e-3 and not diag["command_timeout_active"]
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_realtime_takes_a_forward_array_when_it_arrives():
     sim = SimNode({"mode": "realtime", "base_motion_source": "builtin", "builtin_amplitudes": STILL, "duration_s": 0.4,
                    "command_interface": "forward_velocity", "command_timeout_s": 1.0,

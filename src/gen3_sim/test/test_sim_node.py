@@ -273,6 +273,7 @@ def test_config_file_holds_known_parameters_with_valid_values():
     assert values and set(values) <= set(PARAMS)
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_realtime_joint_states_off_the_grid_with_phase_jitter_drops_and_interpolated_states():
     phase, jitter, p_drop = 370_000, 200_000, 0.05
     sim = SimNode({"mode": "realtime", "base_motion_source": "builtin", "duration_s": 0.6, "command_timeout_s": 1.0,

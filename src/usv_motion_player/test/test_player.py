@@ -235,6 +235,7 @@ def test_nan_and_backwards_samples_are_skipped_with_warning(ros, tmp_path):
         h.close()
 
 
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
 def test_realtime_mode_is_clock_master(ros, tmp_path):
     from rosgraph_msgs.msg import Clock
 
