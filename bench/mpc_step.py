@@ -14,6 +14,7 @@ fixed-T_m laws pass it; ``--varying-tm`` feeds a T_m that changes every period, 
 
     .venv/bin/python bench/mpc_step.py            # table
     .venv/bin/python bench/mpc_step.py --json     # one JSON object
+    .venv/bin/python bench/mpc_step.py --breakdown   # also where the MPC step's time goes
 """
 from __future__ import annotations
 
@@ -154,7 +155,7 @@ def facade_terms(model, period: float = 20.0, gain: float = 1.0, margin: float =
     return terms
 
 
-def run(steps: int, warmup: int = 50, varying_tm: bool = False) -> dict:
+def run(steps: int, warmup: int = 50, varying_tm: bool = False, breakdown: bool = False) -> dict:
     model = load_gen3_model()
     # max_solve_time_s 0: the node's default (no wall-clock limit, so the sequence does not depend on the load).
     prm = MPCParams(u_max=tuple(model.velocity_limits), du_max=tuple(model.acceleration_limits * 0.01),
@@ -165,6 +166,16 @@ def run(steps: int, warmup: int = 50, varying_tm: bool = False) -> dict:
     plant = LagJointPlant(model.fk_jacobian, Q_HOME, T_plant, dt=0.001)
     terms = facade_terms(model)
     u_prev = np.zeros(model.n)
+    parts = {"fk_jacobian": [], "build": [], "osqp_update": [], "osqp_solve": [], "checks_and_result": []}
+    if breakdown:  # time the condensing by wrapping the instance's hot path (the timed step then includes it)
+        build = mpc._build
+
+        def timed_build(*a):
+            t_b = time.perf_counter()
+            out = build(*a)
+            parts["build"].append(time.perf_counter() - t_b)
+            return out
+        mpc._build = timed_build
     # The home pose is on the reference at t = 0: the sequence is tracking, not a large initial transient.
     times_mpc, times_naive, statuses, iters, errs = [], [], {}, [], []
     bounded = 0
@@ -178,9 +189,16 @@ def run(steps: int, warmup: int = 50, varying_tm: bool = False) -> dict:
         T_m = T_plant * (1.0 + 0.03 * np.sin(2 * np.pi * t / 4.0 + np.arange(model.n))) if varying_tm else T_plant
         t0 = time.perf_counter()
         p, R, J = model.fk_jacobian(q)
+        t_fk = time.perf_counter() - t0
         x0 = np.concatenate([p, np.zeros(3)])
         res = mpc.solve(J, x0, qd, T_m, X_d, u_prev, u_posture, u_bounds)
         dt = time.perf_counter() - t0
+        if breakdown and k >= warmup:
+            info = mpc._ext.info  # OSQP's own timers: update (with the refactorisation) and solve
+            parts["fk_jacobian"].append(t_fk)
+            parts["osqp_update"].append(info.update_time)
+            parts["osqp_solve"].append(info.solve_time)
+            parts["checks_and_result"].append(res.total_time_s - parts["build"][-1] - info.run_time)
         if k >= warmup:
             # The naive build on the very same problem, right after: both see the same machine load.
             t1 = time.perf_counter()
@@ -211,6 +229,7 @@ def run(steps: int, warmup: int = 50, varying_tm: bool = False) -> dict:
         "varying_tm": varying_tm,
         "tracking_error_mean_cm": float(np.mean(errs) * 100),
         "cpu_count": os.cpu_count(),
+        **({f"{k}_us_p50": float(np.percentile(v, 50) * 1e6) for k, v in parts.items()} if breakdown else {}),
     }
 
 
@@ -220,6 +239,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="timed control periods (default 2000)")
     ap.add_argument("--varying-tm", action="store_true",
                     help="feed the MPC a T_m that changes every period (as an observer's estimate does)")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the step's parts: FK, the condensing, OSQP's update and solve, the rest")
     ap.add_argument("--tune-baselines", action="store_true",
                     help="instead: sweep the IK baselines' gains in closed loop and print a table")
     a = ap.parse_args(argv)
@@ -229,7 +250,7 @@ def main(argv=None) -> int:
     if a.steps < 1:
         print("mpc_step.py: --steps must be >= 1", file=sys.stderr)
         return 2
-    out = run(a.steps, varying_tm=a.varying_tm)
+    out = run(a.steps, varying_tm=a.varying_tm, breakdown=a.breakdown)
     if a.json:
         print(json.dumps(out))
         return 0
@@ -242,6 +263,10 @@ def main(argv=None) -> int:
     print(f"speedup (naive p50 / MPC p50): {out['speedup']:.1f}x")
     print(f"MPC iterations p50: {out['mpc_iterations_p50']:.0f}; statuses: {out['mpc_statuses']}")
     print(f"closed-loop position error (kinematic plant): {out['tracking_error_mean_cm']:.2f} cm mean")
+    if a.breakdown:
+        print("MPC step's parts, p50 [us]: " + ", ".join(
+            f"{k} {out[f'{k}_us_p50']:.1f}" for k in ("fk_jacobian", "build", "osqp_update", "osqp_solve",
+                                                     "checks_and_result")))
     return 0
 
 
