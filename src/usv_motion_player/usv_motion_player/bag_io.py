@@ -1,9 +1,11 @@
 """rosbag2 / mcap reading and writing, with the ROS 2 message-definition text every channel needs.
 
 A *bag* here is either a rosbag2 directory (``metadata.yaml`` beside one or more ``.mcap`` files, as
-``ros2 bag record -s mcap`` writes it) or a bare ``.mcap`` file. Messages are CDR bytes, serialized and
-deserialized by rclpy's C type support (fast, and byte-identical to what a ROS publisher sends); the schema
-text stored with each channel is the full ``ros2msg`` definition (see `message_definition`), so Foxglove,
+``ros2 bag record -s mcap`` writes it) or a bare ``.mcap`` file. Messages are CDR bytes, deserialized by rclpy's
+C type support (fast); a message written as an object is serialized by rclpy and then re-encoded from the
+channel's own schema text by mcap_ros2's CDR encoder, because Fast CDR leaves alignment padding uninitialised (heap
+bytes): the same message would not give the same bytes twice, the re-encoded one does (zeros in the padding). The
+schema text stored with each channel is the full ``ros2msg`` definition (see `message_definition`), so Foxglove,
 ``ros2 bag play`` and the ``mcap_ros2`` decoder can read the files without this package.
 
 Every problem is raised as `BagError` with one line naming the file (and topic) and what to do.
@@ -170,6 +172,8 @@ class BagWriter:
         self._counts: dict[str, int] = {}
         self._qos: dict[str, dict] = {}  # offered QoS per topic, as metadata.yaml and the channel record say
         self._classes: dict[str, object] = {}
+        self._schemas: dict[str, tuple[str, str]] = {}  # topic -> (type, schema text), for the re-encoding
+        self._encoders: dict[str, tuple] = {}
         self._t0: int | None = None
         self._t1: int | None = None
         self.compression = compression
@@ -180,10 +184,9 @@ class BagWriter:
         if topic in self._channels:
             return
         short = short_type(type_name)
-        schema_id = self._writer.register_schema(
-            name=full_type(short), encoding="ros2msg",
-            data=(definition if definition is not None else message_definition(short)).encode()
-        )
+        text = definition if definition is not None else message_definition(short)
+        schema_id = self._writer.register_schema(name=full_type(short), encoding="ros2msg", data=text.encode())
+        self._schemas[topic] = (full_type(short), text)
         self._qos[topic] = {**DEFAULT_QOS, "durability": durability}
         qos_yaml = yaml.safe_dump([self._qos[topic]], sort_keys=False)
         self._channels[topic] = self._writer.register_channel(
@@ -202,14 +205,25 @@ class BagWriter:
                 type_name = f"{type(msg).__module__.split('.')[0]}/{type(msg).__name__}"
             self.add_topic(topic, type_name)
         if not isinstance(msg, (bytes, bytearray, memoryview)):
-            from rclpy.serialization import serialize_message
-
-            msg = serialize_message(msg)
+            msg = self._serialize(topic, msg)
         t = int(log_time_ns)
         self._writer.add_message(self._channels[topic], log_time=t, data=bytes(msg), publish_time=t)
         self._counts[topic] += 1
         self._t0 = t if self._t0 is None else min(self._t0, t)
         self._t1 = t if self._t1 is None else max(self._t1, t)
+
+    def _serialize(self, topic: str, msg) -> bytes:
+        """rclpy's CDR bytes of msg, decoded and encoded again by mcap_ros2 (see the module doc): the same bytes
+        for the same message. mcap_ros2's own Writer and DecoderFactory build their coders with these functions."""
+        from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
+        from rclpy.serialization import serialize_message
+
+        coders = self._encoders.get(topic)
+        if coders is None:
+            name, text = self._schemas[topic]
+            coders = self._encoders[topic] = (generate_dynamic(name, text)[name], serialize_dynamic(name, text)[name])
+        decode, encode = coders
+        return bytes(encode(decode(serialize_message(msg))))
 
     def close(self) -> None:
         if self._writer is None:
