@@ -212,6 +212,7 @@ def run(steps: int, warmup: int = 50, varying_tm: bool = False, breakdown: bool 
             errs.append(np.linalg.norm(p - reference_in_base(np.array([t]))[0][0]))
         u_prev = res.u
         plant.step(res.u, prm.t_c)
+    parts["build"] = parts["build"][-steps:]  # the timed periods only, as for the other parts
     ms = np.array(times_mpc) * 1e3
     ns = np.array(times_naive) * 1e3
     return {

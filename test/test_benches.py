@@ -32,10 +32,13 @@ def test_sim_step_bench_measures_core_and_both_node_setups():
 
 
 def test_mpc_step_bench_prints_the_issue_keys():
-    r = run_bench("mpc_step.py", "--steps", "100")
+    r = run_bench("mpc_step.py", "--steps", "100", "--breakdown")
     assert set(r) >= {"mpc_step_p50_ms", "mpc_step_p99_ms", "naive_step_p50_ms", "speedup"}
     assert r["mpc_step_p50_ms"] > 0 and r["speedup"] > 0
     assert r["mpc_statuses"] == {"solved": 100}
+    # the step's parts: each measured, none larger than the step (the build includes the lag's closed forms)
+    parts = [r[f"{k}_us_p50"] for k in ("fk_jacobian", "build", "osqp_update", "osqp_solve", "checks_and_result")]
+    assert all(0 < p < 1e3 * r["mpc_step_p99_ms"] for p in parts), parts
 
 
 def test_observer_bench_scores_both_estimators_on_each_cell(tmp_path):
