@@ -34,9 +34,6 @@ class BatchWriter:
         self._n = 0
         self._t0_ns = None
 
-    def __len__(self) -> int:
-        return self._n
-
     def add(self, stamp_ns: int, q, v, tau) -> None:
         if self._n == 0:
             self._t0_ns = stamp_ns

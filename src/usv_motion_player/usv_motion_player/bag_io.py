@@ -171,7 +171,6 @@ class BagWriter:
         self._types: dict[str, str] = {}
         self._counts: dict[str, int] = {}
         self._qos: dict[str, dict] = {}  # offered QoS per topic, as metadata.yaml and the channel record say
-        self._classes: dict[str, object] = {}
         self._schemas: dict[str, tuple[str, str]] = {}  # topic -> (type, schema text), for the re-encoding
         self._encoders: dict[str, tuple] = {}
         self._t0: int | None = None
