@@ -23,6 +23,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiment import placement
+
 ROOT = Path(__file__).resolve().parent
 INSTALL = ROOT / "install"
 CONFIG = ROOT / "config"
@@ -128,6 +130,7 @@ class Run:
     world: str = "ideal"  # config/worlds/<world>.yaml, or a path
     prefix: str = ""  # put before the name (the world's, when a campaign runs several)
     command_interface: str = "joint_velocity"  # what the controller drives the (simulated) arm through
+    placement: str = "shared"  # real time: where the processes run (experiment.placement)
 
     @property
     def name(self) -> str:
@@ -318,7 +321,7 @@ class ProcessGroup:
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
-    def start(self, role: str, cmd: list[str], env: dict, log: Path, nice: int = 0) -> None:
+    def start(self, role: str, cmd: list[str], env: dict, log: Path, nice: int = 0, place: dict | None = None) -> None:
         self.logs[role] = log
         fh = open(log, "wb")
 
@@ -326,6 +329,8 @@ class ProcessGroup:
             _die_with_parent()
             if nice:
                 os.nice(nice)
+            if place is not None:
+                placement.apply_here(place)
 
         self.procs[role] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, preexec_fn=pre)
@@ -406,6 +411,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
     group = ProcessGroup()
     nodes = []
     fault = None
+    pinned = None  # this process's affinity before a split placement pinned it
+    placed = None  # real time: each process's placement as read back
     wall0 = time.monotonic()
     recorder = None
     try:
@@ -431,16 +438,32 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             # holds every message from tick 0 on. (Started last, the sim's start-up added about 1 s to each run.)
             # Real time: the stand-ins for the sea and the arm's hardware (player, sim), which a robot's computer does
             # not run, yield the CPU to the nodes that would run there (observer, estimator, controller).
-            nice = {"player": REALTIME_NICE, "sim": REALTIME_NICE} if run.mode == "realtime" else {}
+            # With --placement shared they only yield by niceness; split gives each side its own cores.
+            split = run.mode == "realtime" and run.placement == "split"
+            nice = {"player": REALTIME_NICE, "sim": REALTIME_NICE} if run.mode == "realtime" and not split else {}
+            place = placement.plan(run.placement) if split else {}
+            if split:
+                pinned = placement.pin_this_process(place["recorder"]["cpus"])
             for role in ("observer", "player") + (("estimator",) if run.world_def.estimator else ()):
                 pkg, exe, _node, cfg = NODES[role]
                 group.start(role, [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / f"{role}.log",
-                            nice=nice.get(role, 0))
+                            nice=nice.get(role, 0), place=place.get(role))
             group.start("controller", [str(executable("arm_mpc_controller", run.controller_node)), *ros_args], env,
-                        run.out_dir / "controller.log")
+                        run.out_dir / "controller.log", place=place.get("controller"))
             pkg, exe, _node, cfg = NODES["sim"]
             group.start("sim", [str(executable(pkg, exe)), *params_args(run, cfg)], env, run.out_dir / "sim.log",
-                        nice=nice.get("sim", 0))
+                        nice=nice.get("sim", 0), place=place.get("sim"))
+            if run.mode == "realtime":
+                if not quiet:
+                    print(f"  [{run.name}] placement {run.placement}" + (
+                        f": robot's side on cores {place['sim']['cpus']}, robot computer's on "
+                        f"{place['controller']['cpus']} (controller, estimator, observer SCHED_FIFO)" if split else
+                        ": every process on every core"), flush=True)
+                placed = {r: placement.read_back(p.pid) for r, p in group.procs.items()}
+                placed["recorder"] = placement.read_back(os.getpid())
+                refused = placement.refusals(place, placed) if split else []
+                if refused:
+                    print(f"  [{run.name}] placement not as asked: {'; '.join(refused)}", flush=True)
             fault = wait_for_publishers(executor, recorder, group, STARTUP_TOPICS, STARTUP_TIMEOUT_S)
             if fault is None:
                 fault = open_gate_once_recorded(executor, recorder, group, gate, sim_topics)
@@ -499,6 +522,8 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
             fault = recording_gap(recorder, run)
     finally:
         group.stop()
+        if pinned is not None:
+            placement.restore_this_process(pinned)
         if recorder is not None:
             recorder.close()
         for n in nodes:
@@ -507,7 +532,7 @@ def execute_run(run: Run, in_process: bool, quiet: bool = False) -> dict:
     if not quiet:
         print(progress_line(run, sim_t, wall), flush=True)
     return {"fault": fault, "wall_s": wall, "sim_s": sim_t, "rtf": rtf, "recording": str(recorder.mcap_path),
-            "cpu": cpu}
+            "cpu": cpu, "placement": placed}
 
 
 def role_cpu(group: "ProcessGroup") -> dict[str, float]:
@@ -676,6 +701,9 @@ def parse_args(argv=None):
     ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                     help="lockstep: the sim waits for every tick's inputs (deterministic, as fast as the machine "
                          "allows); realtime: paced by the wall clock, every node on its own timer (default lockstep)")
+    ap.add_argument("--placement", choices=list(placement.PLACEMENTS), default=None,
+                    help="real time: split (default) pins the robot's side (sim, player, recorder) to one core and "
+                         "the robot computer's (estimator, observer, controller) to the others, at SCHED_FIFO; shared: every process on every core (experiment.placement)")
     ap.add_argument("--command-interface", default="joint_velocity",
                     choices=["joint_velocity", "forward_velocity", "twist", "joint_trajectory"],
                     help="what the controller drives the arm through (ros2_kortex's interfaces; README 'On a real "
@@ -726,6 +754,18 @@ def parse_args(argv=None):
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
     if not args.scheduler_timeout > 0:
         ap.error(f"--scheduler-timeout must be > 0 seconds, got {args.scheduler_timeout}")
+    if args.placement is None:
+        args.placement = "split" if args.mode == "realtime" else "shared"
+    elif args.mode != "realtime" and args.placement != "shared":
+        ap.error("--placement split is for --mode realtime (lockstep waits for every node each tick: where they "
+                 "run changes its speed, not its numbers)")
+    if args.mode == "realtime" and args.placement == "split" and not args.in_process:
+        try:
+            placement.plan("split")
+        except placement.PlacementError as e:
+            ap.error(str(e))
+    if args.in_process and args.mode == "realtime" and args.placement == "split":
+        args.placement = "shared"  # one process: nothing to place
     return args
 
 
@@ -790,7 +830,8 @@ def plan_runs(args) -> list[Run]:
                 for c in controllers:
                     runs.append(Run(s, Path(bag).resolve(), c, args.duration, args.mode,
                                     args.out / f"{prefix}{s}_{c}{suffix}", (base + len(runs)) % 232 + 1,
-                                    args.base_topic, seed, world_arg, prefix, args.command_interface))
+                                    args.base_topic, seed, world_arg, prefix, args.command_interface,
+                                    args.placement))
     return runs
 
 
@@ -843,6 +884,13 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "realtime_factor": result["rtf"],
         # CPU seconds per sim second of each process over the run proper (robust to a loaded machine).
         "cpu_s_per_sim_s": result.get("cpu"),
+        # real time: where each process ran (read back from the kernel), the CPU the graph asked against the
+        # cores it had, and each command's latency in parts (experiment.metrics.latency_parts)
+        "placement": ({"placement": run.placement, "processes": result.get("placement")}
+                      if run.mode == "realtime" else None),
+        "machine_load": machine_load(result.get("cpu"), result.get("placement"), run.placement,
+                                     last_diag(rec, "sim_node", "realtime_slips")) if run.mode == "realtime" else None,
+        **realtime_timing(run, result, warmup),
         "mode": run.mode,
         "warmup_s": warmup,
         "ticks_evaluated": m["ticks_evaluated"],
@@ -852,6 +900,46 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "recording": result["recording"],
     }
     return row
+
+
+ROBOT_KEEPS_UP = 0.8  # of its cores: the share of CPU the robot's side may ask and still keep the 1 kHz cycle
+
+
+def machine_load(cpu: dict | None, placed: dict | None, where: str, slips) -> dict | None:
+    """The CPU each side of the graph asked (CPU-s per sim-s) against the cores it had; ``robot_kept_up``: the
+    robot's side (split: alone on its core; shared: the whole graph on all cores) within ROBOT_KEEPS_UP of them
+    and the sim never slipped behind the wall clock. A run that did not keep up measured the machine, not the law."""
+    if not cpu or not placed:
+        return None
+    side = {"robot": ("sim", "player", "recorder"), "computer": ("estimator", "observer", "controller")}
+    out = {"cpu_asked": round(sum(cpu.values()), 3), "cores": len(os.sched_getaffinity(0)), "realtime_slips": slips}
+    for name, roles in side.items():
+        cores = set()
+        for r in roles:
+            if placed.get(r):
+                cores |= set(placed[r]["cpus"])
+        out[f"{name}_side_cpu"] = round(sum(cpu.get(r, 0.0) for r in roles), 3)
+        out[f"{name}_side_cores"] = len(cores)
+    if where == "split":
+        ok = out["robot_side_cpu"] <= ROBOT_KEEPS_UP * max(out["robot_side_cores"], 1)
+    else:
+        ok = out["cpu_asked"] <= ROBOT_KEEPS_UP * out["cores"]
+    out["robot_kept_up"] = bool(ok and not slips)
+    return out
+
+
+def realtime_timing(run: Run, result: dict, warmup: float) -> dict:
+    """The real-time run's latency in parts and the observer's timing, from the recorded timing topics."""
+    if run.mode != "realtime":
+        return {"latency_ms": None, "observer_timing": None}
+    from experiment.metrics import latency_parts, observer_timing, read_timing
+
+    tc = float(sim_config()["control_period"])
+    timing = read_timing(result["recording"])
+    return {"latency_ms": latency_parts(timing.get(f"/{run.controller_node}/timing"),
+                                        timing.get("/sim_node/command_timing"), tc, warmup),
+            "observer_timing": observer_timing(timing.get("/uncertainty_observer/timing"), tc, run.duration_s,
+                                               warmup)}
 
 
 def visualization_args(world, controller: str = "mpc", sim_overrides: dict | None = None) -> dict:
@@ -1021,6 +1109,12 @@ def run_one(run: Run, args) -> tuple[dict | None, list[str]]:
         row = evaluate(run, result, args.warmup)
     except ValueError as e:
         return None, faults + [f"{run.name}: {e}"]
+    load = row.get("machine_load")
+    if load and not load["robot_kept_up"]:
+        print(f"run {run.name}: the simulated robot did not keep up (its side asked {load['robot_side_cpu']:.2f} "
+              f"CPU-s/s of {load['robot_side_cores']} core(s), the graph {load['cpu_asked']:.2f} of "
+              f"{load['cores']}; sim slips {load['realtime_slips']}): its deadline misses measure this machine, "
+              "not the law", flush=True)
     if not faults:  # only a run that went to its end counts as done
         (run.out_dir / ROW_FILE).write_text(json.dumps(_json_safe(row), indent=2, allow_nan=False) + "\n")
     return row, faults

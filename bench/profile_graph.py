@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Where each process of the node graph spends its time: a py-spy sampling profile of one lockstep run.
+"""Where each process of the node graph spends its time: a py-spy sampling profile of one run (lockstep, or
+``--mode realtime`` with its ``--placement``).
 
 Starts ``run_experiment.py`` (every node its own process), finds the node processes in its process tree (/proc:
 descendants whose command line names sim_node, player_node, usv_state_estimator, observer_node and the
@@ -380,6 +381,10 @@ def main() -> int:
     ap.add_argument("--scenario", default="open_sea", help="run_experiment's --scenario (default open_sea)")
     ap.add_argument("--controller", default="mpc", choices=sorted(CONTROLLER_EXE), help="one law")
     ap.add_argument("--duration", type=float, default=25.0, help="sim seconds of the run (default 25)")
+    ap.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                    help="run_experiment's --mode (default lockstep)")
+    ap.add_argument("--placement", choices=["split", "shared"], default=None,
+                    help="run_experiment's --placement in real time (default: its own, split)")
     ap.add_argument("--out", type=Path, default=None, help="output directory (default: a new one in /tmp)")
     ap.add_argument("--domain-base", type=int, default=None, help="run_experiment's --domain-base")
     ap.add_argument("--py-spy", default="py-spy", help="the py-spy executable (default: py-spy on PATH)")
@@ -412,7 +417,9 @@ def main() -> int:
     run_out = out / "run"
     cmd = [python, str(script), "--world", a.world, "--scenario", a.scenario, "--controller", a.controller,
            "--seeds", "1", "--duration", f"{a.duration:g}", "--warmup", "1", "--no-visualization", "--force",
-           "--out", str(run_out)]
+           "--out", str(run_out), "--mode", a.mode]
+    if a.placement:
+        cmd += ["--placement", a.placement]
     if a.domain_base is not None:
         cmd += ["--domain-base", str(a.domain_base)]
     env = dict(os.environ)

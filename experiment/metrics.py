@@ -426,3 +426,74 @@ def solve_times_ms(rec: RunRecording, node_prefix: str = "mpc_node") -> tuple[fl
             if v.size:
                 return float(np.percentile(v, 50)), float(np.percentile(v, 99))
     return None, None
+
+
+# --------------------------------------------------------------------------------------------------
+# Real time: the latency in parts (usv_arm_common.timing's messages)
+# --------------------------------------------------------------------------------------------------
+
+# They add up to a command's age at the arm's cycle applying it, counted from its stamp on the wall clock.
+LATENCY_PARTS = ("robot_late", "input", "compute", "transport", "pickup")
+MISS_CAUSES = ("input", "compute", "transport")  # what makes a command arrive late in the robot's own time
+
+
+def read_timing(path: str | Path) -> dict[str, np.ndarray]:
+    """{topic: rows [stamp, instants...] in ns} of every timing topic (…/timing, …/command_timing) recorded."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    rows: dict[str, list] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        topics = [c.topic for c in reader.get_summary().channels.values()
+                  if c.topic.endswith("/timing") or c.topic.endswith("/command_timing")]
+        for _s, channel, message in reader.iter_messages(topics=topics):
+            rows.setdefault(channel.topic, []).append(list(deserialize_message(message.data, Float64MultiArray).data))
+    return {t: np.array(r, dtype=float) for t, r in rows.items() if r}
+
+
+def _pcts(x: np.ndarray) -> dict:
+    return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
+
+
+def latency_parts(controller: np.ndarray, sim: np.ndarray, t_c_s: float, warmup_s: float = 0.0) -> dict | None:
+    """Each command's way from its stamp to the arm, joined by stamp (ms; p50/p99/max over the ticks after the
+    warm-up): ``robot_late`` (the stamp's instant on the wall clock -> the sim published that tick: the simulated
+    robot behind the wall clock, which a real Gen3 never is), ``input`` (-> the newest input the law used came),
+    ``compute`` (-> the command published), ``transport`` (-> the sim took it), ``pickup`` (-> the arm's cycle
+    applying it: the drive's own delay and its 1 ms cycle). Their sum is the ``age`` at the arm;
+    ``age_on_arrival`` is the command's age when the sim took it, from the tick it answers (the robot's own
+    time). A command that arrives more than t_c after its tick is a deadline miss, charged to the largest of
+    input, compute and transport. Rows: controller [stamp, input_received, published], sim [stamp,
+    stamp_on_wall_clock, tick_published, received, applied] (usv_arm_common.timing)."""
+    if controller is None or sim is None or not len(controller) or not len(sim):
+        return None
+    c = {int(r[0]): r for r in controller}
+    rows = [(s, c[int(s[0])]) for s in sim if int(s[0]) in c and s[0] >= warmup_s * 1e9]
+    if not rows:
+        return None
+    s = np.array([r[0] for r in rows]) * 1e-6  # ms
+    k = np.array([r[1] for r in rows]) * 1e-6
+    parts = {"robot_late": s[:, 2] - s[:, 1], "input": k[:, 1] - s[:, 2], "compute": k[:, 2] - k[:, 1],
+             "transport": s[:, 3] - k[:, 2], "pickup": s[:, 4] - s[:, 3]}
+    age = s[:, 4] - s[:, 1]
+    arrival = s[:, 3] - s[:, 2]
+    late = arrival > t_c_s * 1e3
+    cause = np.argmax(np.stack([parts[p] for p in MISS_CAUSES]), axis=0)
+    return {"ticks": len(rows), **{p: _pcts(v) for p, v in parts.items()}, "age": _pcts(age),
+            "age_on_arrival": _pcts(arrival), "deadline_misses": int(late.sum()),
+            "deadline_misses_by_cause": {p: int((late & (cause == i)).sum()) for i, p in enumerate(MISS_CAUSES)},
+            "parts_sum_error_ms": float(np.max(np.abs(sum(parts.values()) - age)))}
+
+
+def observer_timing(observer: np.ndarray, t_c_s: float, duration_s: float, warmup_s: float = 0.0) -> dict | None:
+    """The observer's estimates in real time: its compute (newest joint state received -> published, ms) and the
+    share of the control periods after the warm-up in which it published one. Rows [stamp, received, published]."""
+    if observer is None or not len(observer):
+        return None
+    o = observer[observer[:, 0] >= warmup_s * 1e9]
+    if not len(o):
+        return None
+    periods = (duration_s - warmup_s) / t_c_s
+    return {"compute": _pcts((o[:, 2] - o[:, 1]) * 1e-6), "periods_published_pct": 100.0 * min(len(o) / periods, 1.0)}

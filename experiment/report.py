@@ -93,21 +93,45 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+COMPUTER_SIDE = ("estimator", "observer", "controller")
+
+
 def timing_lines(runs: list[dict]) -> list[str]:
-    """Real time: how each run kept time (the commands' age on arrival at the sim, deadline misses, the observer's
-    periods, the controller's overruns); command interfaces other than joint velocities are named."""
+    """Real time: where each run's processes ran, the CPU each side asked (CPU-s per sim-s; computer: estimator +
+    observer + controller; robot: sim + player + recorder) and whether the simulated robot kept up, each command's
+    age when the sim took it, its deadline misses by cause and the parts' p99 (experiment.metrics.latency_parts),
+    the share of periods the observer published in; command interfaces other than joint velocities are named."""
     rt = [r for r in runs if r.get("mode") == "realtime"]
     out = []
     if rt:
-        out += ["Real time (per run): command age on arrival p50 / p99 (ms), deadline misses (commands older than a "
-                "period), the share of periods the observer published in, the controller's ticks longer than a period.",
-                "", "| run | latency p50 / p99 (ms) | deadline misses | observer periods (%) | controller overruns |",
-                "|---|---|---|---|---|"]
+        out += ["Real time (per run): placement; CPU-s per sim-s of the robot computer's side and of the robot's side "
+                "(kept up: the robot's side within 80 % of its cores, the sim never behind the wall clock); the "
+                "command's age when the sim took it, p50 / p99 (ms); deadline misses (more than a period late) with "
+                "their causes input / compute / transport; p99 of the controller's compute and of the robot's "
+                "lateness (ms); the share of periods the observer published in.",
+                "", "| run | placement | CPU computer / robot (kept up) | age p50 / p99 (ms) | deadline misses "
+                "(input / compute / transport) | compute p99 (ms) | robot late p99 (ms) | observer periods (%) |",
+                "|---|---|---|---|---|---|---|---|"]
         for r in rt:
             name = f"{r['scenario']} {r['controller']}" + (f" seed {r['seed']}" if r.get("seed", 1) != 1 else "")
-            out.append(f"| {name} | {_fmt(r.get('command_latency_ms_p50'), 1)} / {_fmt(r.get('command_latency_ms_p99'), 1)} "
-                       f"| {r.get('deadline_misses')} | {_fmt(r.get('observer_periods_published_pct'), 1)} "
-                       f"| {_fmt(r.get('controller_overruns'), 0)} |")
+            cpu = r.get("cpu_s_per_sim_s") or {}
+            load = r.get("machine_load") or {}
+            lat = r.get("latency_ms") or {}
+            obs = r.get("observer_timing") or {}
+            comp = sum(cpu.get(k, 0.0) for k in COMPUTER_SIDE) if cpu else None
+            kept = {True: "yes", False: "no"}.get(load.get("robot_kept_up"), "–")
+            ticks = lat.get("ticks")
+            miss = lat.get("deadline_misses")
+            causes = lat.get("deadline_misses_by_cause") or {}
+            miss_txt = ("–" if miss is None else f"{miss} ({100.0 * miss / ticks:.1f} %; "
+                        f"{causes.get('input', 0)} / {causes.get('compute', 0)} / {causes.get('transport', 0)})")
+            age = lat.get("age_on_arrival") or {}
+            pl = (r.get("placement") or {}).get("placement", "–")
+            out.append(f"| {name} | {pl} | {_fmt(comp, 2)} / {_fmt(load.get('robot_side_cpu'), 2)} ({kept}) "
+                       f"| {_fmt(age.get('p50'), 1)} / {_fmt(age.get('p99'), 1)} | {miss_txt} "
+                       f"| {_fmt((lat.get('compute') or {}).get('p99'), 1)} "
+                       f"| {_fmt((lat.get('robot_late') or {}).get('p99'), 1)} "
+                       f"| {_fmt(obs.get('periods_published_pct', r.get('observer_periods_published_pct')), 1)} |")
         out.append("")
     ifaces = sorted({r.get("command_interface", "joint_velocity") for r in runs} - {"joint_velocity"})
     if ifaces:
@@ -167,3 +191,28 @@ def improvement_lines(runs: list[dict]) -> list[str]:
                 parts.append(f"{name} {abs(change):.0f} % {'lower' if change >= 0 else 'higher'}")
             out.append(f"- {s}: MPC's mean error against {base.upper()}'s: " + ", ".join(parts))
     return out
+
+
+def main(argv=None) -> int:
+    """``python -m experiment.report DIR/summary.json ...``: the summary.md tables of the runs in those files."""
+    import json
+    import sys
+    from pathlib import Path
+
+    paths = [Path(a) for a in (sys.argv[1:] if argv is None else argv)]
+    if not paths:
+        print("usage: python -m experiment.report SUMMARY.json [SUMMARY.json ...]", file=sys.stderr)
+        return 2
+    runs = []
+    for p in paths:
+        try:
+            runs += json.loads(p.read_text())
+        except (OSError, ValueError) as e:
+            print(f"experiment.report: cannot read {p}: {e}", file=sys.stderr)
+            return 1
+    sys.stdout.write(summary_markdown(runs, "python -m experiment.report " + " ".join(map(str, paths))))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

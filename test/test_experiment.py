@@ -112,15 +112,55 @@ def test_real_time_across_processes_runs_on_one_clock(tmp_path):
     # at different moments), so the arm tracks as in lockstep and the run takes about its duration.
     out = tmp_path / "rt"
     res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "3", "--world", "ideal",
-                          "--warmup", "1", "--mode", "realtime", "--out", str(out), "--domain-base", str(_domain())],
+                          "--warmup", "1", "--mode", "realtime", "--placement", "shared", "--out", str(out),
+                          "--domain-base", str(_domain())],
                          capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
     (row,) = json.loads((out / "summary.json").read_text())
-    assert row["mode"] == "realtime"
+    assert row["mode"] == "realtime" and row["placement"]["placement"] == "shared"
     assert 0.7 < row["realtime_factor"] < 1.3
-    assert row["mean_position_error_cm"] < 1.0 and row["mean_attitude_error_deg"] < 1.0, row
+    # where the simulated robot kept up with the wall clock the arm tracks as in lockstep; where it did not, the
+    # run says so (its misses then measure the machine, not the law)
+    if row["machine_load"]["robot_kept_up"]:
+        assert row["mean_position_error_cm"] < 1.0 and row["mean_attitude_error_deg"] < 1.0, row
+    else:
+        assert "the simulated robot did not keep up" in res.stdout, res.stdout[-1500:]
+        assert row["mean_position_error_cm"] < 5.0, row
     # the observer publishes on its own timer (ROS time, the sim's /clock): most periods, whatever the load
     assert row["observer_periods_published_pct"] > 50.0, row
+    # every command's latency in parts, which add up to its age at the arm; the observer's timing beside it
+    lat = row["latency_ms"]
+    assert lat["ticks"] > 100 and lat["parts_sum_error_ms"] < 1e-6, lat
+    assert lat["pickup"]["p50"] >= 0 and lat["compute"]["p50"] > 0
+    assert sum(lat["deadline_misses_by_cause"].values()) == lat["deadline_misses"]
+    assert row["observer_timing"]["periods_published_pct"] > 50.0
+
+
+@pytest.mark.serial  # wall-clock timing (pytest.ini)
+def test_a_controller_slow_on_purpose_has_its_misses_charged_to_compute(tmp_path):
+    # The test hook sleeps 30 ms in each 10 ms tick: every command comes late, and for its compute, not for the
+    # transport or the sim (the latency's parts say which).
+    world = tmp_path / "slow.yaml"
+    world.write_text("description: the ideal world with a controller that sleeps 30 ms a tick\nbase: ideal\n"
+                     "nodes:\n  dls_node:\n    test_compute_delay_s: 0.03\n")
+    out = tmp_path / "slow"
+    res = subprocess.run([*SCRIPT, "--scenario", "inner_bay", "--controller", "dls", "--duration", "3",
+                          "--world", str(world), "--warmup", "1", "--mode", "realtime", "--out", str(out),
+                          "--domain-base", str(_domain()), "--no-visualization"],
+                         capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stdout[-1500:] + res.stderr[-1500:]
+    (row,) = json.loads((out / "summary.json").read_text())
+    # placed as deployed (the default in real time), read back from the kernel: the two sides on their own cores
+    assert row["placement"]["placement"] == "split"
+    procs = row["placement"]["processes"]
+    robot = {c for r in ("sim", "player", "recorder") for c in procs[r]["cpus"]}
+    computer = {c for r in ("estimator", "observer", "controller") if r in procs for c in procs[r]["cpus"]}
+    assert robot and computer and not robot & computer, procs
+    assert {"cpu_asked", "robot_side_cpu", "robot_kept_up"} <= set(row["machine_load"])
+    lat = row["latency_ms"]
+    assert lat["compute"]["p50"] > 25.0, lat
+    assert lat["deadline_misses"] > 0.5 * lat["ticks"], lat
+    assert lat["deadline_misses_by_cause"]["compute"] >= 0.85 * lat["deadline_misses"], lat
 
 
 @pytest.mark.serial  # wall-clock timing (pytest.ini)

@@ -1,5 +1,6 @@
 """The evaluation's sensing floor and tilt: a perfect arm on the estimated vessel pose misses by exactly the
 estimate's error carried to the plate, and the tilt leaves yaw out."""
+import pytest
 import numpy as np
 
 from experiment.metrics import PoseSeries, sensing_floor
@@ -127,3 +128,28 @@ def test_every_run_is_scored_against_the_task_not_against_the_reference_it_publi
     rec = _recording(t, ee_p, R_task, ee_p[:200], R_task[:200], task=task)
     rec.ref = PoseSeries(t[:200], ee_p[:200], rec.ref.quat[:200])
     assert tracking_errors(rec)[0].size == t.size
+
+
+def test_latency_parts_add_up_to_the_age_and_a_miss_is_charged_to_its_cause():
+    import numpy as np
+
+    from experiment.metrics import LATENCY_PARTS, latency_parts
+
+    ms = 1_000_000
+    sim, ctl = [], []
+    for k in range(100):
+        stamp = k * 10 * ms
+        wall = 5_000 * ms + stamp                     # the stamp on the wall clock
+        tick = wall + 1 * ms                          # the sim a millisecond behind
+        inp = tick + 0.5 * ms
+        pub = inp + (14 * ms if k % 10 == 3 else 2 * ms)  # every tenth tick the law takes 14 ms
+        recv = pub + (12 * ms if k % 10 == 7 else 0.3 * ms)  # ... and another's transport takes 12 ms
+        sim.append([stamp, wall, tick, recv, recv + 1.5 * ms])
+        ctl.append([stamp, inp, pub])
+    out = latency_parts(np.array(ctl, dtype=float), np.array(sim, dtype=float), 0.01)
+    assert out["ticks"] == 100 and out["parts_sum_error_ms"] < 1e-9
+    assert set(LATENCY_PARTS) <= set(out)
+    assert out["robot_late"]["p50"] == pytest.approx(1.0) and out["pickup"]["p50"] == pytest.approx(1.5)
+    assert out["deadline_misses"] == 20
+    assert out["deadline_misses_by_cause"] == {"input": 0, "compute": 10, "transport": 10}
+    assert latency_parts(None, np.array(sim, dtype=float), 0.01) is None

@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.name for p in (ROOT / "src").iterdir() if (p / "package.xml").is_file())
 # The modules that do ROS: the nodes, their message building, the recorder, the node plumbing. Everything else in a
 # package is a core: numpy, Pinocchio, OSQP, at most rclpy's message codec (rclpy.serialization) for bag files.
-ROS_MODULES = {"node_utils.py", "recorder.py", "viz_publisher.py", "messages.py"}
+ROS_MODULES = {"node_utils.py", "recorder.py", "viz_publisher.py", "messages.py", "intake.py"}
 
 
 def _imports(path: Path) -> set[str]:

@@ -14,6 +14,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <!-- joint_state_batch: the lockstep sim's joint-state batch -->
   <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

@@ -15,6 +15,8 @@ acceleration limits; ~/status carries the status code of each tick (§Status).
 """
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -25,6 +27,7 @@ from std_msgs.msg import Float64MultiArray, Int8
 from trajectory_msgs.msg import JointTrajectory
 
 from usv_arm_common.node_utils import ParameterError, declare, ns_to_stamp, reliable_qos, run_node, stamp_to_ns
+from usv_arm_common.timing import CONTROLLER_FIELDS, now_s, timing_array
 
 from . import messages
 from .controllers import Controller
@@ -77,15 +80,24 @@ class ControllerNode(Node):
         self._cmd_msg = JointState()
         self._cmd_msg.name = list(self.joint_names)
         self._last_msgs = None  # the messages answering the newest tick (for resends)
+        lockstep = self.core.lockstep
+        self.pub_timing = (self.create_publisher(Float64MultiArray, v["timing_topic"], qos)
+                           if v["timing_topic"] and not lockstep else None)
+        self.input_received = None  # when the newest joint state or base sample came (timing.now_s)
+        self._sleep_s = v["test_compute_delay_s"]
         self.create_subscription(JointState, v["joint_states_topic"], self._on_joint_state, qos)
         base_qos = reliable_qos(transient_local=v["base_transient_local"])
         self.create_subscription(PoseStamped, v["usv_pose_topic"], self._on_pose, base_qos)
         self.create_subscription(TwistStamped, v["usv_twist_topic"], self._on_twist, base_qos)
-        self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, base_qos)
+        # In real time only what the law reads (each subscription is a wake-up per message); lockstep keeps every
+        # input, as its tick protocol counts them (docs/interfaces.md §Lockstep 4).
+        if lockstep or self.core.inputs.needs_accel:
+            self.create_subscription(AccelStamped, v["usv_accel_topic"], self._on_accel, base_qos)
         # The sim offers its true T_m transient local (an evaluation topic): mpc_true_tm must get tick 0's even when
         # its subscription matched after it went out, so it subscribes so; the observer's is volatile.
-        tm_qos = reliable_qos(transient_local=v["time_constants_transient_local"])
-        self.create_subscription(JointState, v["time_constants_topic"], self._on_time_constants, tm_qos)
+        if lockstep or self.controller.uses_T_m:
+            tm_qos = reliable_qos(transient_local=v["time_constants_transient_local"])
+            self.create_subscription(JointState, v["time_constants_topic"], self._on_time_constants, tm_qos)
         # Wall-clock timers: in lockstep sim time stands still while the node waits.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v["watchdog_period_s"], self.core.watchdog, clock=steady)
@@ -117,6 +129,7 @@ class ControllerNode(Node):
     # Callbacks: parse, hand to the core
     # ------------------------------------------------------------------------------------------
     def _on_joint_state(self, msg):
+        self.input_received = now_s()
         ns = stamp_to_ns(msg.header.stamp)
         core = self.core
         if core.lockstep and ns % core.t_c_ns:
@@ -125,9 +138,11 @@ class ControllerNode(Node):
             core.joint_state(ns, *messages.parse_joint_state(msg, self.joint_names))
 
     def _on_pose(self, msg):
+        self.input_received = now_s()
         self.core.pose(stamp_to_ns(msg.header.stamp), messages.pose_values(msg))
 
     def _on_twist(self, msg):
+        self.input_received = now_s()
         self.core.twist(stamp_to_ns(msg.header.stamp), messages.twist_values(msg))
 
     def _on_accel(self, msg):
@@ -137,6 +152,8 @@ class ControllerNode(Node):
         self.core.time_constants(stamp_to_ns(msg.header.stamp), messages.parse_time_constants(msg, self.joint_names))
 
     def _on_control_timer(self):
+        if self._sleep_s:
+            time.sleep(self._sleep_s)
         self.core.realtime_tick(self.get_clock().now().nanoseconds)
 
     def _on_set_parameters(self, params):
@@ -167,6 +184,8 @@ class ControllerNode(Node):
                                                                      k * 1e-9)))
         self._last_msgs = (cmd, ref, extra)
         self._publish(cmd, ref, extra)
+        if self.pub_timing is not None and self.input_received is not None:
+            self.pub_timing.publish(timing_array(k, (self.input_received, now_s()), CONTROLLER_FIELDS))
 
     def resend(self) -> bool:
         """The newest tick's messages again (the sim re-sent its tick); False if no tick was answered yet."""

@@ -197,6 +197,11 @@ PARAMS: dict[str, Param] = {
     "trajectory_command_topic": Param("/joint_trajectory_controller/joint_trajectory",
                                       "JointTrajectory out (command_interface joint_trajectory)"),
     "status_topic": Param("~/status", "Status code out (std_msgs/Int8; the table: docs/interfaces.md §Status)"),
+    "timing_topic": Param("~/timing", "Real time: per tick, std_msgs/Float64MultiArray [stamp, newest input "
+                          "received, command published] (usv_arm_common.timing; '' = none)"),
+    "test_compute_delay_s": Param(0.0, "Test hook: each real-time tick first sleeps this long, a computer that "
+                                  "is slow on purpose (its misses must show as compute); 0 on a robot [s]",
+                                  lambda v: None if v >= 0 else "a number >= 0", range=(0.0, 1.0)),
     # -- timing ---------------------------------------------------------------------------------
     "lockstep_input_timeout_s": Param(2.0, "Wall time a tick waits for T_m / base before going on without it [s]",
                                       positive, range=(0.001, 600.0)),

@@ -131,6 +131,10 @@ class SimCore:
         self.stale_base = False
         self.command_timeout_active = False
         self.latency_ms = deque(maxlen=10000)
+        # Real time, per command: (effect time, stamp, received on the wall clock) until the step applying it,
+        # and the wall time each tick's outputs went out (the command's stamp as the robot lived it).
+        self.timing_pending: deque = deque()
+        self.tick_wall: dict[int, float] = {}
         self._warn_t: dict[str, float] = {}
         self.next_diag_ns = 0
         self.next_tm_ns = 0
@@ -230,7 +234,9 @@ class SimCore:
             self.cmd = v
             self.cmd_time_ns = self.t_ns
             if self.iface == "joint_velocity":  # otherwise the motion comes from the interface's message
-                self.path.submit(self.t_ns, v)
+                t_eff = self.path.submit(self.t_ns, v)
+                # its timing goes out when the physics step at its effect time runs (the arm's cycle applying it)
+                self.timing_pending.append((t_eff, stamp, self.wall()))
 
     def _clamped(self, v: np.ndarray) -> np.ndarray:
         lim = self.arm.vel_lim
@@ -468,6 +474,8 @@ class SimCore:
         info = self.arm.step(v_cmd, base)
         self.t_ns += self.dt_ns
         self.steps += 1
+        if self.timing_pending:
+            self._command_timing()
         if self.sensor_queue and not self.lockstep:
             self._publish_sensors(self.t_ns)
         if self.js_clock is not None:
@@ -484,6 +492,16 @@ class SimCore:
             # overflows Fast DDS's shared-memory queue, and the lost samples come back only with the next
             # heartbeat, seconds later (a recording lost the sim's topics that way).
             self._publish_js(control=False)
+
+    def _command_timing(self):
+        """The commands whose effect time this step reached: when their stamp was on the wall clock, when the
+        sim published that tick, when the command came, and now (the cycle applying it)."""
+        now = self.wall()
+        q = self.timing_pending
+        while q and q[0][0] <= self.t_ns - self.dt_ns:
+            _, stamp, received = q.popleft()
+            if self.rt_wall0 is not None and stamp in self.tick_wall:
+                self.out.command_timing(stamp, self.rt_wall0 + stamp * 1e-9, self.tick_wall[stamp], received, now)
 
     def _end_of_tick(self):
         if self.stale_base:
@@ -543,6 +561,10 @@ class SimCore:
             self.next_tm_ns = self.t_ns + round(self.p["true_time_constants_period_s"] * 1e9)
         self.out.true_time_constants(self.t_ns, self.true_tm)
         self.out.clock(self.t_ns)
+        if not self.lockstep:
+            self.tick_wall[self.t_ns] = self.wall()
+            if len(self.tick_wall) > 200:  # a second of ticks: a command older than that is a fault anyway
+                del self.tick_wall[min(self.tick_wall)]
         if self.t_ns >= self.next_diag_ns:
             self.publish_diag()
             self.next_diag_ns = self.t_ns + round(self.p["diagnostics_period_s"] * 1e9)

@@ -228,6 +228,10 @@ PARAMS: dict[str, nu.Param] = {
     "true_time_constants_topic": P("/gen3_sim/true_time_constants", "true T_m output (JointState, frame 'T_m')"),
     "diagnostics_topic": P("/diagnostics", "diagnostics output"),
     "clock_topic": P("/clock", "sim clock output"),
+    "command_timing_topic": P("~/command_timing", "real time: per command, std_msgs/Float64MultiArray [stamp, "
+                              "stamp on the wall clock, its tick published, received, applied] in ns "
+                              "(CLOCK_MONOTONIC; applied: the arm's cycle that takes it), for the latency's parts (experiment.metrics."
+                              "latency_parts; '' = none)"),
 }
 
 

@@ -30,8 +30,10 @@ from std_msgs.msg import Empty, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from usv_arm_common import node_utils as nu
+from usv_arm_common.cdr import JointStateEncoder
 from usv_arm_common.joint_state_batch import BatchWriter
 from usv_arm_common.model import load_gen3_model
+from usv_arm_common.timing import SIM_FIELDS, timing_array
 
 from . import messages
 from .core import SimCore, plant_from_params
@@ -81,6 +83,8 @@ class SimNode(Node):
         self.pub_tm = self.create_publisher(JointState, p["true_time_constants_topic"], eval_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, p["diagnostics_topic"], qos)
         self.pub_clock = self.create_publisher(Clock, p["clock_topic"], qos)
+        self.pub_timing = (self.create_publisher(Float64MultiArray, p["command_timing_topic"], qos)
+                           if p["command_timing_topic"] and p["mode"] == "realtime" else None)
         self.viz = None
         if p["visualization"]:
             from .viz_publisher import LiveVisualization
@@ -112,8 +116,7 @@ class SimNode(Node):
             self.create_subscription(AccelStamped, p["accel_topic"], lambda m: self._on_base(m, "accel"), qos)
         self._last_js = None
         # Output messages, built once and refilled each step/tick (messages.py).
-        self._js_msg = JointState()
-        self._js_msg.name = self.names
+        self._js_encoder = JointStateEncoder(self.names)
         self._ee_msg = PoseStamped()
         self._ee_msg.header.frame_id = "world"
         self._tm_msg = JointState()
@@ -191,7 +194,7 @@ class SimNode(Node):
 
     def joint_state(self, stamp_ns: int, q, v, tau, control: bool):
         """A joint-state sample (control: also on the control-rate topic, if set)."""
-        m = self._js_msg
+        m = None
         batch = self._batch
         if batch is not None:
             batch.add(stamp_ns, q, v, tau)
@@ -199,10 +202,12 @@ class SimNode(Node):
                 self._last_batch = batch.take()
                 self.pub_batch.publish(self._last_batch)
         if self._js_listened or control:  # (the tick's state also goes to the control-rate topic and re-sends)
-            messages.fill_joint_state(m, stamp_ns, q, v, tau)
+            # serialized here (usv_arm_common.cdr): a message object filled and converted cost most of a publish
+            m = self._js_encoder.encode(stamp_ns, q, v, tau)
         if self._js_listened:
             self.pub_js.publish(m)
-        self._last_js = m  # the resend publishes the newest state: this object, as last filled
+        if m is not None:
+            self._last_js = m  # the resend publishes the newest state's bytes
         if control:
             if self.pub_js_ctl is not None:
                 self.pub_js_ctl.publish(m)
@@ -231,6 +236,12 @@ class SimNode(Node):
         m.header.stamp = nu.ns_to_stamp(t_ns)
         m.position = array.array("d", tm.tobytes())
         self.pub_tm.publish(m)
+
+    def command_timing(self, stamp_ns: int, stamp_wall_s: float, tick_s: float, received_s: float, applied_s: float):
+        """Real time: a command's stamp on the wall clock, when its tick went out, when it came, the cycle applying
+        it (usv_arm_common.timing.SIM_FIELDS)."""
+        if self.pub_timing is not None:
+            self.pub_timing.publish(timing_array(stamp_ns, (stamp_wall_s, tick_s, received_s, applied_s), SIM_FIELDS))
 
     def clock(self, t_ns: int):
         self._clock_msg.clock = nu.ns_to_stamp(t_ns)

@@ -232,8 +232,8 @@ def test_off_grid_jittered_joint_states_are_paired_and_T_m_is_found(rate_hz, mod
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     params = [Parameter("mode", value=mode), Parameter("diagnostics_period_s", value=0.5)]
-    if mode == "realtime":
-        params.append(Parameter("use_sim_time", value=True))
+    if mode == "realtime":  # one callback per message (the batch path: test_the_batch_path_...)
+        params += [Parameter("use_sim_time", value=True), Parameter("realtime_batching", value=False)]
     obs = ObserverNode(context=ctx, parameter_overrides=params)
     peer = rclpy.create_node("observer_rate_peer", context=ctx)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
@@ -295,7 +295,8 @@ def test_by_arrival_the_command_acts_when_it_reached_the_robots_computer():
     rclpy.init(context=ctx)
     obs = ObserverNode(context=ctx, parameter_overrides=[Parameter("mode", value="realtime"),
                                                          Parameter("command_time", value="arrival"),
-                                                         Parameter("use_sim_time", value=True)])
+                                                         Parameter("use_sim_time", value=True),
+                                                         Parameter("realtime_batching", value=False)])
     peer = rclpy.create_node("observer_arrival_peer", context=ctx)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(obs)
@@ -438,3 +439,48 @@ def test_a_batch_topic_in_real_time_is_refused_naming_the_parameter():
     with pytest.raises(ValueError, match="joint_state_batch_topic"):
         check_values(values)
     check_values({**values, "mode": "lockstep"})
+
+
+def test_the_batch_path_gives_the_per_sample_paths_T_m():
+    """Real time, by arrival: the same recorded sequence (joint states at 1 kHz with jitter and gaps, commands 3-8 ms
+    late, a bad sample among them) handed to one observer message by message and to another as the intake gives
+    it (joint states as bytes, through JointStateDecoder, in reception order) gives the same T_m, bit for bit, and
+    the same counts."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    common = [Parameter("mode", value="realtime"), Parameter("command_time", value="arrival")]
+    one = ObserverNode(context=ctx, parameter_overrides=common + [Parameter("realtime_batching", value=False)])
+    batch = ObserverNode(context=ctx, parameter_overrides=common)
+    try:
+        assert one.intake is None and batch.intake is not None
+        commands, samples = lag_data(1000, seed=11)
+        rng = np.random.default_rng(11)
+        ev = [(ns, "js", _js(ns, q, v)) for ns, q, v in samples]
+        ev += [(ns + 1, "cmd", _js(max(ns - int(rng.integers(3, 9)) * MS, 0), [0.0] * 7, u)) for ns, u in commands]
+        bad = _js(samples[500][0] + 1, samples[500][1], [float("nan")] * 7)
+        ev.append((samples[500][0] + 1, "js", bad))
+        ev.sort(key=lambda e: e[0])
+        next_tick = 10 * MS
+        for i, (ns, kind, m) in enumerate(ev):
+            if kind == "js":
+                one._on_joint_state(m)
+                batch._on_joint_state_bytes(serialize_message(m), 1e-6 * i)
+            else:
+                one._on_command(m)
+                batch._on_command(m)
+            while ns >= next_tick:  # the period's timer: the drain at ROS time
+                one._drain(next_tick)
+                batch._drain(next_tick)
+                next_tick += 10 * MS
+        assert one.count["joint_states"] > 3000 and one.count["rejected_nan"] == 1
+        assert one.count == batch.count
+        assert np.array_equal(one.obs.T_m, batch.obs.T_m) and np.array_equal(one.obs.T_m_std, batch.obs.T_m_std)
+        err = np.abs(np.array(batch.obs.T_m) / np.array(T_TRUE) - 1.0)
+        assert np.all(err <= 0.20), (batch.obs.T_m, err)
+    finally:
+        one.destroy_node()
+        batch.destroy_node()
+        rclpy.shutdown(context=ctx)

@@ -10,7 +10,10 @@ have acted there. Joint states wait in a bounded buffer for those commands:
 * realtime: until a command stamped at or after the sample has arrived (each topic is in order, so then every
   earlier one is in), or ``command_timeout_s`` of ROS time has passed (the last one is held: counted as stale).
   Joint states may come at any rate and phase. A timer at t_c on ROS time (wall, or /clock with use_sim_time)
-  publishes the estimate once per control period, stamped with that time.
+  publishes the estimate once per control period, stamped with that time. With ``realtime_batching`` (default)
+  that timer also takes the period's joint states and commands (usv_arm_common.intake), in the order they were
+  received, and reads the joint states from their bytes (usv_arm_common.cdr): the sequence the callbacks would
+  have seen, without an executor wake-up per sample.
 * lockstep (docs/interfaces.md §Lockstep 3): commands come exactly at the ticks t_k, so a joint state stamped in
   (t_k, t_{k+1}] needs the one stamped t_k; if a newer command shows it never will, or none comes for
   LOCKSTEP_COMMAND_WAIT_S of wall time, the last one is held (stale): evidence, not the order in which the two
@@ -33,13 +36,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from uncertainty_observer.observer import TimeConstantObserver
 from uncertainty_observer.params import NODE_NAME, PARAMS, check_values, model_inertia, observer_params
+from usv_arm_common.cdr import JointStateDecoder
+from usv_arm_common.intake import Intake
 from usv_arm_common.joint_state_batch import batch_samples
 from usv_arm_common.node_utils import (OK, WARN, ParameterError, declare, diagnostic_array, ns_to_stamp, reliable_qos,
                                        run_node, stamp_to_ns)
+from usv_arm_common.timing import OBSERVER_FIELDS, now_s, timing_array
 
 # Lockstep: how long (wall s) a joint state waits for its tick's command when no controller answers (a graph
 # without one), and how many times max_buffer joint states it may hold meanwhile: the observer is off the
@@ -82,15 +89,34 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(JointState, c["output_topic"], qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, c["diagnostics_topic"], qos)
         in_qos = reliable_qos(LOCKSTEP_QUEUE_DEPTH) if c["mode"] == "lockstep" else qos
-        if c["joint_state_batch_topic"]:  # the lockstep sim's batch: the same samples, one message per period
-            self.create_subscription(JointTrajectory, c["joint_state_batch_topic"], self._on_batch, in_qos)
+        self.intake = None
+        self.js_received = None  # when the newest joint state came (timing.now_s)
+        self.pub_timing = None
+        if not self.lockstep and c["timing_topic"]:
+            self.pub_timing = self.create_publisher(Float64MultiArray, c["timing_topic"], qos)
+        if not self.lockstep and c["realtime_batching"]:
+            # Taken on the timer, in reception order: the joint states as bytes, read by JointStateDecoder.
+            self.intake = Intake(self)
+            self._decoder = JointStateDecoder()
+            self._js_layout = None  # (names, permutation into our joint order) of the decoder's last layout
+            self.intake.subscribe(JointState, c["joint_states_topic"], self._on_joint_state_bytes, qos, raw=True)
+            self.cmd_sub = self.intake.subscribe(JointState, c["command_topic"], lambda m, _t: self._on_command(m),
+                                                 qos)
         else:
-            self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, in_qos)
-        self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, in_qos)
+            if c["joint_state_batch_topic"]:  # the lockstep sim's batch: the same samples, one message a period
+                self.create_subscription(JointTrajectory, c["joint_state_batch_topic"], self._on_batch, in_qos)
+            else:
+                self.create_subscription(JointState, c["joint_states_topic"], self._on_joint_state, in_qos)
+            self.cmd_sub = self.create_subscription(JointState, c["command_topic"], self._on_command, in_qos)
         if not self.lockstep:
             self.create_timer(c["t_c"], self._on_timer)  # ROS time: the node's clock
         else:  # the wall-clock wait for a command no controller sends (LOCKSTEP_COMMAND_WAIT_S)
             self.create_timer(0.25, self._on_lockstep_wait, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def destroy_node(self):
+        if self.intake is not None:
+            self.intake.destroy()
+        return super().destroy_node()
 
     # -- state -------------------------------------------------------------------------------
     def _reset_state(self):
@@ -188,11 +214,44 @@ class ObserverNode(Node):
 
     def _on_joint_state(self, msg):
         try:
+            self.js_received = now_s()
             vq = self._extract(msg, "joint_states")
             if vq is not None:
                 self._on_sample(stamp_to_ns(msg.header.stamp), vq)
         except Exception as e:
             self._warn("js_exc", f"joint_states callback failed: {e}")
+
+    def _on_joint_state_bytes(self, data, received):
+        """A serialized joint state taken by the intake: the same checks as _on_joint_state, on the arrays."""
+        try:
+            self.js_received = received
+            ns, names, pos, vel, _eff = self._decoder.decode(data)
+            lay = self._js_layout
+            if lay is None or lay[0] is not names:
+                idx = self._order(list(names), len(vel), "joint_states")
+                perm = None if idx is None else np.array([idx[j] for j in self.joints])
+                lay = self._js_layout = (names, perm)
+            perm = lay[1]
+            if perm is None:
+                self.count["rejected_names"] += 1
+                return
+            if len(vel) != len(names):
+                self._reject_names(list(names), "joint_states")
+                return
+            v = vel[perm]
+            if not np.all(np.isfinite(v)):
+                self.count["rejected_nan"] += 1
+                self._warn("nan_joint_states", "joint_states: NaN/inf velocity; message ignored")
+                return
+            q = pos[perm] if len(pos) == len(names) else None
+            if q is not None and not np.all(np.isfinite(q)):
+                q = None
+            if q is None and self.obs.inertia is not None:
+                self.count["no_positions"] += 1
+                self._warn("pos", "joint_states without finite positions: a command switch there is not fitted")
+            self._on_sample(ns, (v, q))
+        except Exception as e:
+            self._warn("js_exc", f"joint_states intake failed: {e}")
 
     def _on_batch(self, msg):
         """A period's samples (usv_arm_common.joint_state_batch), each as if it had come alone; a re-sent batch
@@ -300,9 +359,13 @@ class ObserverNode(Node):
     def _on_timer(self):
         """Real time: once per control period of ROS time, whatever the joint states' stamps."""
         try:
+            if self.intake is not None:
+                self.intake.take()
             now = self.get_clock().now().nanoseconds
             self._drain(now)
             self._publish(now)
+            if self.pub_timing is not None and self.js_received is not None:
+                self.pub_timing.publish(timing_array(now, (self.js_received, now_s()), OBSERVER_FIELDS))
         except Exception as e:
             self._warn("timer_exc", f"timer callback failed: {e}")
 

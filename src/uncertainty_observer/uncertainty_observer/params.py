@@ -74,6 +74,13 @@ PARAMS = {
     "output_topic": Param("/uncertainty_observer/time_constants",
                           "estimate: JointState, frame_id T_m, position = T_m, velocity = its std, effort = κ1"),
     "diagnostics_topic": Param("/diagnostics", "diagnostic_msgs/DiagnosticArray"),
+    "realtime_batching": Param(True, "real time: take the joint states and commands in a batch on the control "
+                               "period's timer, in the order they were received (usv_arm_common.intake: the same "
+                               "sequence as one callback each, at a fraction of the CPU); false: one callback "
+                               "per message"),
+    "timing_topic": Param("/uncertainty_observer/timing",
+                          "real time: per estimate, std_msgs/Float64MultiArray [stamp, newest joint state "
+                          "received, published] (usv_arm_common.timing; '' = none)"),
     "mode": Param("lockstep", "lockstep: publish the estimate of each tick t_k once the joint states up to it are "
                   "in (deterministic); realtime: a timer publishes once per t_c of ROS time, whatever the stamps",
                   _one_of(("lockstep", "realtime"))),
