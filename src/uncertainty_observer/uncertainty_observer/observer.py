@@ -39,9 +39,12 @@ left to explain. Θ is fitted row by row (7 × 7) by instrumental variables — 
 command step alone puts into Z, a ramp Δu (t − t_switch)₊, free of measurement noise, so noise on q̇ does not
 bias the fit — pooled over the switches with forgetting ``fit_window_s``, with a weak prior Θ₀ = diag(1/T_m
 nominal) worth ``prior_ticks`` switches. Then T_m,i = [Θ⁻¹]_ii: with the others held by their servos, joint i
-carries M_ii and T_m,i = M_ii / (K_p β)_i — what the simulator's true T_m measures. No inertia model enters:
-the coupling is fitted, not assumed, so a payload or wrong link inertias are found rather than decoupled with
-the nominal model's numbers. A joint whose velocity in a window comes near zero (|q̇| < ``stick_velocity``, or
+carries M_ii and T_m,i = M_ii / (K_p β)_i — what the simulator's true T_m measures. The coupling is fitted,
+not assumed, so a payload or wrong link inertias are found rather than decoupled with the nominal model's
+numbers. With ``inertia`` (observer_node's ``decouple_with_model``, default true) the nominal M(q) at each
+switch's posture takes out what the pose alone changes: the fit runs on W = M(q) q̇, whose kink F Δu
+(F = M_nom M_plant⁻¹ K_p β) does not move with the pose as Θ does, and T_m,i = [F⁻¹ M(q)]_ii at the newest
+posture; without it (None) no inertia model enters and Θ is fitted as it is. A joint whose velocity in a window comes near zero (|q̇| < ``stick_velocity``, or
 a sign change) sticks in friction there and leaves that window out of its row.
 The variance of each T_m is the IV covariance σ²_i Ã⁻¹ U Ã⁻ᵀ of each row (σ²_i the residual level per sample,
 Ã the pooled instrument-regressor products, U the instruments' energy) carried to [Θ⁻¹]_ii to first order;
@@ -346,7 +349,8 @@ class TimeConstantObserver:
         return None, np.zeros(self.p.n)
 
     def update(self, t: float, qdot, q=None) -> bool:
-        """Process one joint-state sample (q is accepted for the interface and not used); False if ignored."""
+        """Process one joint-state sample (q: the joint positions, for M(q) when the fit is decoupled with the
+        model; None without them); False if ignored."""
         qdot = np.array(qdot, dtype=float)
         if not (math.isfinite(t) and qdot.shape == (self.p.n,) and math.isfinite(float(qdot.sum()))):
             self.counters.rejected_nan += 1
