@@ -114,8 +114,10 @@ nodes:
     friction_coulomb: [0.08, 0.08, 0.08, 0.08, 0.02, 0.02, 0.02]
     friction_static: [0.104, 0.104, 0.104, 0.104, 0.026, 0.026, 0.026]
     friction_viscous: [0.05, 0.05, 0.05, 0.05, 0.01, 0.01, 0.01]
-  # The controllers are told the same command latency and plan for the instant their command acts (delay
-  # compensation). Their tuning for this world: bench/sweep.py --world realistic --seeds 3 (docs/sweep_realistic.md).
+  # The controllers are told the path's nominal latency, 2 ms, and plan for the instant their command acts (delay
+  # compensation). The plant's realised delay is 2 or 3 ms, 2.5 ms on average: each command's effect is rounded up
+  # to the next 1 ms cycle (gen3_sim/command_path.py), which the nominal figure leaves out, as a user's datasheet
+  # figure would; the observer's delay estimate finds the rest online. Their tuning for this world: bench/sweep.py --world realistic --seeds 3 (docs/sweep_realistic.md).
   mpc_node:
     command_delay_s: 0.002
     predictor: cv                       # on the estimate, constant velocity scored best (the AR: ideal world)
