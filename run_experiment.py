@@ -728,6 +728,9 @@ def parse_args(argv=None):
                          "this workspace at the same path and see --out; the metrics are the same as here")
     ap.add_argument("--scheduler-timeout", type=float, default=10.0, metavar="S",
                     help="seconds to keep trying to reach the --scheduler before giving up (default 10)")
+    ap.add_argument("--strict", action="store_true",
+                    help="exit 1 if a lockstep run took a wall-clock fallback (its row: deterministic false): the "
+                         "benches and the README's campaigns use it, so a loaded machine cannot bend a table")
     ap.add_argument("--force", action="store_true",
                     help="run again the runs that finished before (their summary_row.json is there); without it a "
                          "campaign resumes where it stopped")
@@ -896,10 +899,37 @@ def evaluate(run: Run, result: dict, warmup: float) -> dict:
         "ticks_evaluated": m["ticks_evaluated"],
         "command_clamps": last_diag(rec, run.controller_node, "command_clamps"),
         "saturated_command_pct": saturated_command_pct(rec, controller_u_max(run), warmup),
+        # lockstep: every wall-clock fallback a node took (its numbers then depend on the machine's load)
+        "lockstep_fallbacks": lockstep_fallbacks(rec, run.controller_node) if run.mode == "lockstep" else None,
         "fault": result["fault"],
         "recording": result["recording"],
     }
+    # the same command gives the same numbers: lockstep with no fallback (real time never does)
+    row["deterministic"] = run.mode == "lockstep" and not row["lockstep_fallbacks"]
     return row
+
+
+# Lockstep's wall-clock fallbacks by node (the counters each node keeps in /diagnostics): a wait given up, a
+# sample held stale, a queue that overflowed. Any of them makes the run's numbers depend on the machine's load.
+LOCKSTEP_FALLBACKS = {
+    "sim_node": ("lockstep_timeouts",),                       # a tick that went on without an input
+    "usv_state_estimator": ("gnss_timeouts", "heading_timeouts", "mag_timeouts"),
+    "observer_node": ("stale_commands", "buffer_overflows"),
+    "controller": ("base_wait_timeouts", "T_m_wait_timeouts"),
+}
+
+
+def lockstep_fallbacks(rec, controller_node: str) -> dict[str, int]:
+    from experiment.metrics import last_diag
+
+    out = {}
+    for node, keys in LOCKSTEP_FALLBACKS.items():
+        name = controller_node if node == "controller" else node
+        for k in keys:
+            v = last_diag(rec, name, k)
+            if v:
+                out[f"{name}.{k}"] = int(v)
+    return out
 
 
 ROBOT_KEEPS_UP = 0.8  # of its cores: the share of CPU the robot's side may ask and still keep the 1 kHz cycle
@@ -1062,6 +1092,11 @@ def main(argv=None) -> int:
         rows = [rows_by_name[r.name] for r in runs if r.name in rows_by_name]
         recs = figure_recordings(runs, rows_by_name, args)
         write_outputs(args, rows, recs)
+        bent = [r for r in rows if r.get("mode") == "lockstep" and r.get("lockstep_fallbacks")]
+        if bent and args.strict:
+            faults += [f"{r['scenario']} {r['controller']} seed {r['seed']}: lockstep bent "
+                       f"({', '.join(f'{k} {v}' for k, v in r['lockstep_fallbacks'].items())}); --strict"
+                       for r in bent]
     except ExperimentError as e:
         print(f"run_experiment: {e}", file=sys.stderr)
         return 1

@@ -89,8 +89,26 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     lines += ["", "Tilt error: the plate normal's angle from vertical in C_h (roll and pitch: what the paper's Fig. 3 "
               "shows and its attitude figures measure); attitude error: the full angle between the plate's and the "
               "reference's orientation (yaw included).", ""]
-    lines += [*gain_lines(runs), *floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs)]
+    lines += [*gain_lines(runs), *floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs),
+              *determinism_lines(runs)]
     return "\n".join(lines) + "\n"
+
+
+def determinism_lines(runs: list[dict]) -> list[str]:
+    """Lockstep: whether any run took a wall-clock fallback (its row's deterministic: false, and which)."""
+    lock = [r for r in runs if r.get("mode") == "lockstep" and "deterministic" in r]
+    if not lock:
+        return []
+    bent = [r for r in lock if not r["deterministic"]]
+    if not bent:
+        return [f"Deterministic: all {len(lock)} lockstep runs took no wall-clock fallback (the same command gives "
+                "the same numbers).", ""]
+    out = [f"**Not deterministic: {len(bent)} of {len(lock)} lockstep runs took a wall-clock fallback** (a wait "
+           "given up on a loaded machine: their numbers depend on the load; run them again, or with --strict):"]
+    for r in bent:
+        out.append(f"- {r['scenario']} {r['controller']} seed {r.get('seed', 1)}: "
+                   + ", ".join(f"{k} {v}" for k, v in (r.get("lockstep_fallbacks") or {}).items()))
+    return out + [""]
 
 
 COMPUTER_SIDE = ("estimator", "observer", "controller")
