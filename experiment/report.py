@@ -89,9 +89,54 @@ def summary_markdown(runs: list[dict], command: str = "") -> str:
     lines += ["", "Tilt error: the plate normal's angle from vertical in C_h (roll and pitch: what the paper's Fig. 3 "
               "shows and its attitude figures measure); attitude error: the full angle between the plate's and the "
               "reference's orientation (yaw included).", ""]
-    lines += [*gain_lines(runs), *floor_lines(runs, scenarios), *improvement_lines(runs), *timing_lines(runs),
-              *determinism_lines(runs)]
+    lines += [*seed_lines(runs), *gain_lines(runs), *floor_lines(runs, scenarios), *improvement_lines(runs),
+              *timing_lines(runs), *determinism_lines(runs)]
     return "\n".join(lines) + "\n"
+
+
+SEED_LABELS = {  # the README's short names
+    "ik": "IK (Jacobian transpose, the paper's)",
+    "dls": "DLS + velocity feed-forward",
+    "mpc_fixed_tm": "MPC, nominal T_m",
+    "mpc": "**MPC** (observer's T_m)",
+    "mpc_true_tm": "MPC told the true T_m (not realisable)",
+    "oracle": "MPC told the future, no sensing error (not realisable)",
+}
+
+
+def seed_lines(runs: list[dict]) -> list[str]:
+    """Per seed (the README's results tables): mean position and tilt error of each run after its warm-up, their
+    means over the seeds, the paper's figures and the mean attitude error."""
+    seeds = sorted({r.get("seed", 1) for r in runs})
+    if len(seeds) < 2:
+        return []
+    sl = " / ".join(str(x) for x in seeds)
+    out = [f"Per seed (mean position in cm and tilt in deg after the warm-up; seeds {sl}):", "",
+           f"| sea state | controller | position, seeds {sl} | mean | paper | tilt, seeds {sl} | mean | paper "
+           "| attitude, mean |", "|---|---|---|---|---|---|---|---|---|"]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in runs))
+
+    def by_seed(rs, key, nd=3):
+        d = {r.get("seed", 1): r.get(key) for r in rs}
+        vals = [d.get(x) for x in seeds]
+        mean = statistics.fmean(v for v in vals if v is not None) if any(v is not None for v in vals) else None
+        return " / ".join(_fmt(v, nd) for v in vals), _fmt(mean, nd)
+
+    for s in scenarios:
+        ctrls = sorted({r["controller"] for r in runs if r["scenario"] == s},
+                       key=lambda c: CONTROLLER_ORDER.index(c) if c in CONTROLLER_ORDER else 99)
+        sea = s.replace("_", " ")
+        for c in ctrls:
+            rs = [r for r in runs if r["scenario"] == s and r["controller"] == c]
+            paper = PAPER.get((s, c))
+            pos, pos_m = by_seed(rs, "mean_position_error_cm")
+            tilt, tilt_m = by_seed(rs, "mean_tilt_error_deg")
+            _, att_m = by_seed(rs, "mean_attitude_error_deg")
+            pp = "–" if not paper else f"{paper[0]:.1f}" + ("*" if paper[2] else "")
+            pa = "–" if not paper else f"{paper[1]:.2f}" + ("*" if paper[2] else "")
+            out.append(f"| {sea} | {SEED_LABELS.get(c, c)} | {pos} | {pos_m} | {pp} | {tilt} | {tilt_m} | {pa} "
+                       f"| {att_m} |")
+    return out + ["", "\\* derived from the paper's percentages.", ""]
 
 
 def determinism_lines(runs: list[dict]) -> list[str]:
