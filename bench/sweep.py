@@ -46,7 +46,6 @@ def inputs_for(track, bag, world: str, seed: int, duration: float, plant: dict |
     part); ``plant``: sim_node parameters changed (a reference point's plant)."""
     from experiment import world_loop
     from experiment.world import load_world
-    from gen3_sim.dynamics import plant_errors_from_params
 
     key = (str(bag), world, seed, duration)
     if key not in _INPUTS:
@@ -55,8 +54,7 @@ def inputs_for(track, bag, world: str, seed: int, duration: float, plant: dict |
     if not plant:
         return inp
     sim = {**inp.sim, **plant}
-    kw = {**inp.sim_kwargs, "plant": plant_errors_from_params(sim)}
-    return world_loop.WorldInputs(inp.world, seed, sim, inp.base, kw)
+    return world_loop.WorldInputs(inp.world, seed, sim, inp.base, world_loop.plant_kwargs(sim))
 
 
 def run_point(track, bag: Path, kind: str, duration: float, warmup: float, world: str = "ideal", seed: int = 1,

@@ -203,10 +203,11 @@ class WorldInputs:
 def plant_kwargs(sim: dict) -> dict:
     """ArmOnMovingBase's keyword arguments from sim_node's parameters (the plant the node builds)."""
     from gen3_sim.dynamics import plant_errors_from_params
+    from gen3_sim.params import drive_T_m
     from usv_arm_common.model import KORTEX_DRIVER_ACCELERATION_LIMITS, KORTEX_DRIVER_VELOCITY_LIMITS
 
     kortex = sim["limits_profile"] == "kortex_driver"
-    return {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": sim["T_m"],
+    return {"q0": tuple(sim["initial_joint_positions"]), "dt": sim["physics_dt"], "T_m": drive_T_m(sim),
             "T_i": sim["servo_T_i"], "armature": sim["armature"], "soft_limit_time": sim["soft_limit_time"],
             "gravity_compensation": sim["gravity_compensation"], "base_offset_xyz": tuple(sim["base_offset_xyz"]),
             "base_offset_rpy": tuple(sim["base_offset_rpy"]), "plant": plant_errors_from_params(sim),

@@ -168,3 +168,20 @@ def test_render_run_draws_two_runs_side_by_side_as_a_gif_and_refuses_a_missing_d
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert p.returncode == 2 and len(lines) == 1 and str(missing) in lines[0], p.stderr[-1500:]
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_tm_mismatch_bench_runs_the_three_laws_on_a_slower_drive_and_prints_its_rows(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "bench" / "tm_mismatch.py"), "--scales", "2", "--scenarios",
+                        "inner_bay", "--seeds", "1", "--duration", "21.5", "--warmup", "20", "--out", str(tmp_path),
+                        "--json"], cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr[-2000:]
+    rows = json.loads(p.stdout.strip().splitlines()[-1])
+    assert sorted(r["controller"] for r in rows) == ["mpc", "mpc_fixed_tm", "mpc_true_tm"]
+    assert all(r["scale"] == 2.0 and r["scenario"] == "inner_bay" and r["seed"] == 1 for r in rows)
+    assert all(r["mean_position_error_cm"] > 0 and r["mean_tilt_error_deg"] > 0 for r in rows)
+    (obs,) = [r for r in rows if r["controller"] == "mpc"]
+    assert obs["time_constant_error_pct"] is not None  # the observer's error against the (slower) true T_m
+    assert "| 2 |" in p.stdout and "gap recovered" in p.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "bench" / "tm_mismatch.py"), "--scales", "50"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

@@ -26,6 +26,7 @@ from .command_interfaces import TrajectoryFollower, TwistDrive, trajectory_from_
 from .command_path import CommandPath
 from .dynamics import ArmOnMovingBase, plant_errors_from_params
 from .lockstep import GO, RESEND, TickGate
+from .params import drive_T_m
 from .sensors import encoders_from_params, hull_sensors_from_params, joint_state_clock_from_params
 
 COUNTS = (
@@ -63,7 +64,7 @@ def plant_from_params(p: dict, model) -> Plant:
     kortex = p["limits_profile"] == "kortex_driver"
     arm = ArmOnMovingBase(
         model, q0=p["initial_joint_positions"], dt=dt_ns * 1e-9,
-        base_offset_xyz=p["base_offset_xyz"], base_offset_rpy=p["base_offset_rpy"], T_m=p["T_m"],
+        base_offset_xyz=p["base_offset_xyz"], base_offset_rpy=p["base_offset_rpy"], T_m=drive_T_m(p),
         T_i=p["servo_T_i"], armature=p["armature"], soft_limit_time=p["soft_limit_time"],
         gravity_compensation=p["gravity_compensation"], plant=plant,
         velocity_limits=KORTEX_DRIVER_VELOCITY_LIMITS if kortex else None,

@@ -56,6 +56,9 @@ PARAMS: dict[str, nu.Param] = {
                                       else "a probability in [0, 1)"),
     "T_m": P([0.05] * 7, "nominal servo time constant per joint at q_home [s] (gain law: dynamics.py)",
              nu.each(nu.positive, 7)),
+    "drive_T_m_scale": P(1.0, "the drive slower (> 1) or faster (< 1) than the model: its servo gains are set "
+                         "for this times T_m, so its true T_m scales by it while the controllers keep the nominal "
+                         "T_m (an unknown drive; bench/tm_mismatch.py)", nu.positive, range=(0.1, 10.0)),
     "servo_T_i": P(1.0, "slow pole of the servo's integrator [s] (> T_m); it trims steady disturbances",
                    nu.positive),
     "armature": P(list(ARMATURE), "reflected rotor inertia per joint [kg m^2] (model.ARMATURE explains it)",
@@ -246,3 +249,8 @@ def check_grid(p: dict) -> None:
     if p.get("joint_state_batch_topic") and p["mode"] != "lockstep":
         raise ValueError("joint_state_batch_topic is for lockstep only (in real time the joint states come on their "
                          "own clock, as a robot's do): set it to '' or mode to lockstep")
+
+
+def drive_T_m(p: dict) -> list[float]:
+    """The time constants the drive's gains are set for: T_m times drive_T_m_scale (the plant, not the model)."""
+    return [float(p["drive_T_m_scale"]) * float(t) for t in p["T_m"]]

@@ -240,3 +240,24 @@ def test_step_is_the_documented_scheme_from_the_public_terms(rpy):
         np.testing.assert_allclose(arm.v, v_new, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(arm.q, q + dt * v_new, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(arm.z, z + dt * arm.Ki * (v_ref - v_new), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+def test_the_drive_scale_makes_the_true_T_m_that_many_times_the_model_s(scale):
+    """sim_node's drive_T_m_scale: the plant's gains are set for scale x T_m, so a velocity step's response (the
+    fitted lag) is that many times slower or faster, while the parameter T_m (the model's) is unchanged."""
+    from gen3_sim.core import plant_from_params
+    from gen3_sim.params import PARAMS
+
+    p = {k: v.default for k, v in PARAMS.items()}
+    model = load_gen3_model()
+    ref = plant_from_params(p, model).arm
+    arm = plant_from_params({**p, "drive_T_m_scale": scale}, model).arm
+    assert np.allclose(arm.true_time_constants() / ref.true_time_constants(), scale, rtol=0.05)
+    v_d = np.zeros(7)
+    v_d[3] = 0.3
+    y = []
+    for _ in LAG_FIT_GRID:
+        arm.step(v_d)
+        y.append(arm.v[3] / 0.3)
+    assert lag_fit(np.array(y)[:, None])[0] == pytest.approx(scale * NOMINAL_T_M, rel=0.10)
