@@ -172,7 +172,7 @@ def test_render_run_draws_two_runs_side_by_side_as_a_gif_and_refuses_a_missing_d
 
 def test_tm_mismatch_bench_runs_the_three_laws_on_a_slower_drive_and_prints_its_rows(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "bench" / "tm_mismatch.py"), "--scales", "2", "--scenarios",
-                        "inner_bay", "--seeds", "1", "--duration", "21.5", "--warmup", "20", "--out", str(tmp_path),
+                        "inner_bay", "--seeds", "1", "--duration", "3", "--warmup", "1", "--out", str(tmp_path),
                         "--json"], cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr[-2000:]
     rows = json.loads(p.stdout.strip().splitlines()[-1])
