@@ -941,7 +941,7 @@ def machine_load(cpu: dict | None, placed: dict | None, where: str, slips) -> di
     and the sim never slipped behind the wall clock. A run that did not keep up measured the machine, not the law."""
     if not cpu or not placed:
         return None
-    side = {"robot": ("sim", "player", "recorder"), "computer": ("estimator", "observer", "controller")}
+    side = {"robot": placement.ROBOT_SIDE, "computer": placement.COMPUTER_SIDE}
     out = {"cpu_asked": round(sum(cpu.values()), 3), "cores": len(os.sched_getaffinity(0)), "realtime_slips": slips}
     for name, roles in side.items():
         cores = set()

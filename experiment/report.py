@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import statistics
 
+from experiment.placement import COMPUTER_SIDE
+
 # Section III of the paper. The open-sea IK figures are not printed there: they follow from "MPC 2.1 cm, 42 %
 # lower" and "MPC 0.52 deg, 50 % lower" (2.1 / 0.58 and 0.52 / 0.5) and are marked as derived.
 PAPER = {
@@ -154,9 +156,6 @@ def determinism_lines(runs: list[dict]) -> list[str]:
         out.append(f"- {r['scenario']} {r['controller']} seed {r.get('seed', 1)}: "
                    + ", ".join(f"{k} {v}" for k, v in (r.get("lockstep_fallbacks") or {}).items()))
     return out + [""]
-
-
-COMPUTER_SIDE = ("estimator", "observer", "controller")
 
 
 def timing_lines(runs: list[dict]) -> list[str]:

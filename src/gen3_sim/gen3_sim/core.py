@@ -565,7 +565,7 @@ class SimCore:
         if not self.lockstep:
             self.tick_wall[self.t_ns] = self.wall()
             if len(self.tick_wall) > 200:  # a second of ticks: a command older than that is a fault anyway
-                del self.tick_wall[min(self.tick_wall)]
+                del self.tick_wall[next(iter(self.tick_wall))]  # the oldest: ticks go in in stamp order
         if self.t_ns >= self.next_diag_ns:
             self.publish_diag()
             self.next_diag_ns = self.t_ns + round(self.p["diagnostics_period_s"] * 1e9)

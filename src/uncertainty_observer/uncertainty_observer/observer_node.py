@@ -98,7 +98,7 @@ class ObserverNode(Node):
             # Taken on the timer, in reception order: the joint states as bytes, read by JointStateDecoder.
             self.intake = Intake(self)
             self._decoder = JointStateDecoder()
-            self._js_layout = None  # (names, permutation into our joint order) of the decoder's last layout
+            self._js_layout = None  # (names, {name: index}) of the decoder's last good layout
             self.intake.subscribe(JointState, c["joint_states_topic"], self._on_joint_state_bytes, qos, raw=True)
             self.cmd_sub = self.intake.subscribe(JointState, c["command_topic"], lambda m, _t: self._on_command(m),
                                                  qos)
@@ -226,30 +226,17 @@ class ObserverNode(Node):
         try:
             self.js_received = received
             ns, names, pos, vel, _eff = self._decoder.decode(data)
-            lay = self._js_layout
-            if lay is None or lay[0] is not names:
+            lay = self._js_layout  # the names' {name: index} of the decoder's last layout, checked once
+            if lay is not None and lay[0] is names and len(vel) == len(names):
+                idx = lay[1]
+            else:
                 idx = self._order(list(names), len(vel), "joint_states")
-                perm = None if idx is None else np.array([idx[j] for j in self.joints])
-                lay = self._js_layout = (names, perm)
-            perm = lay[1]
-            if perm is None:
-                self.count["rejected_names"] += 1
-                return
-            if len(vel) != len(names):
-                self._reject_names(list(names), "joint_states")
-                return
-            v = vel[perm]
-            if not np.all(np.isfinite(v)):
-                self.count["rejected_nan"] += 1
-                self._warn("nan_joint_states", "joint_states: NaN/inf velocity; message ignored")
-                return
-            q = pos[perm] if len(pos) == len(names) else None
-            if q is not None and not np.all(np.isfinite(q)):
-                q = None
-            if q is None and self.obs.inertia is not None:
-                self.count["no_positions"] += 1
-                self._warn("pos", "joint_states without finite positions: a command switch there is not fitted")
-            self._on_sample(ns, (v, q))
+                if idx is None:
+                    return
+                self._js_layout = (names, idx)
+            vq = self._values(idx, vel, pos, "joint_states")
+            if vq is not None:
+                self._on_sample(ns, vq)
         except Exception as e:
             self._warn("js_exc", f"joint_states intake failed: {e}")
 
